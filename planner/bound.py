@@ -34,6 +34,18 @@ minimum time, whatever the optimiser's timing family.
 **What is dropped** (which only enlarges the feasible set): jerk, the current rate (except
 inside the voltage bound above), the RMS current, and joint ranges (fixed by the path).
 
+**Per-joint rest-to-rest times.** Dropping jerk makes the bound weak on jerk-limited moves, so
+a second, independent bound is added. Every real plan moves joint j from rest (zero velocity
+and acceleration, as the timings start and stop) by its net travel Δq_j = q_j(γ_f) − q_j(0) to
+rest, within its own limits |q̇_j| <= v̄_j, |q̈_j| <= ā_j, |q⃛_j| <= j̄_j; whatever it does in
+between (the path may make it overshoot or reverse), it takes at least the minimum time of the
+one-axis rest-to-rest move over |Δq_j| under those limits. That time is computed by Ruckig
+(exact time-optimal 1-DoF trajectory) where the joint has acceleration and jerk limits, and by
+the closed forms of :func:`rest_to_rest_time` otherwise. The reported bound is the largest of
+the TOPP-RA time and these per-joint times: each is a lower bound, so their maximum is. It
+ignores the path's coupling of the joints, so it binds only where one joint's own move is the
+bottleneck (a long jerk-limited stroke).
+
 **Linear bounds on f(x).** Each term is ±w φ(x) with φ concave, increasing, φ(0) = 0
 (tanh(a√x), √x and √x / sqrt(s x + ε²) all are). On 0 <= x <= X a concave φ lies above its
 chord φ(X) x / X and below every tangent. A lower bound of f therefore takes chords of the
@@ -83,11 +95,13 @@ relaxation sound, and all rows are normalised.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import ruckig
 import toppra
 import toppra.algorithm
 import toppra.constraint
@@ -114,6 +128,13 @@ PARALLEL_TOL = 1e-7
 #: A trivially satisfied row 0 u + 0 x − 1 <= 0.
 TRIVIAL = (0.0, 0.0, -1.0)
 
+#: Value of ``BoundResult.source`` when the TOPP-RA relaxation gives the bound.
+TOPPRA_SOURCE = "toppra"
+#: Ruckig results that mean a trajectory was calculated.
+RUCKIG_OK = (ruckig.Result.Working, ruckig.Result.Finished)
+#: What Ruckig raises on inputs it cannot handle (e.g. a distance 1e9 times v̄²/ā).
+RUCKIG_ERRORS = (RuntimeError, ValueError, getattr(ruckig, "RuckigError", RuntimeError))
+
 SCHEMES = {
     "interpolation": DiscretizationType.Interpolation,
     "collocation": DiscretizationType.Collocation,
@@ -122,19 +143,40 @@ SCHEMES = {
 
 @dataclass
 class BoundResult:
-    """A lower bound on the minimum time and the relaxed optimum that attains it.
+    """A lower bound on the minimum time, the relaxed optimum and the per-joint bounds.
+
+    The bound ``t_f`` is the largest of two independent lower bounds: the TOPP-RA relaxation
+    along the path (``toppra_t_f``; every discretisation field below describes it) and, per
+    joint, the minimum rest-to-rest time of that joint alone over its net travel
+    (``joint_times``).
+
+    What is certified: ``toppra_t_f`` is at most the time of every rest-to-rest timing of the
+    path that meets the limits in ``constraints`` (up to the discretisation error measured by
+    ``discretisation_change``), and ``joint_times[j]`` is at most the time of every motion whose
+    joint j meets its own velocity, acceleration and jerk limits. So ``t_f`` bounds every plan
+    that meets all the robot's limits, but the limits in :attr:`uncertified` (those in
+    ``dropped``) are enforced along the path by neither: the true minimum time may exceed
+    ``t_f`` by any amount because of them. A joint's jerk limit is accounted for in one case
+    only: when ``source`` is ``ruckig[j]`` (or ``closed_form[j]`` with a jerk limit), joint j's
+    jerk limit is honoured, but only on joint j's own one-axis move between the rest states
+    over its net travel. The jerk along the path (q⃛_j = q'_j γ⃛ + 3 q''_j γ̇ γ̈ + q'''_j γ̇³,
+    coupled to the other joints through the common γ(t)) is not constrained, so ``jerk[j]``
+    stays in :attr:`uncertified` in every case.
 
     Attributes:
-        t_f: The lower bound (s): the minimum time of the relaxed problem on the grid.
-        gridpoints: Number of grid points.
-        solve_time_s: Wall time of the whole computation (s), both grids.
+        t_f: The lower bound (s): max(toppra_t_f, max of joint_times).
+        gridpoints: Number of grid points of the TOPP-RA relaxation.
+        solve_time_s: Wall time of the whole computation (s), both grids and the per-joint
+            times.
         gamma: The γ grid (gridpoints,), in the path's unit.
         sd: The relaxed optimum's γ̇ on the grid (gridpoints,), unit of γ per s: the largest
             γ̇ any motion of the discrete relaxation reaches there.
         sdd: Its γ̈ per stage (gridpoints − 1,), unit of γ per s².
-        t: Time at each grid point along the relaxed optimum (gridpoints,), s.
-        constraints: The limits kept, ``kind[joint]`` (e.g. ``voltage[shoulder]``).
-        dropped: The limits dropped, each with the reason.
+        t: Time at each grid point along the relaxed optimum (gridpoints,), s; t[-1] is
+            toppra_t_f.
+        constraints: The limits the TOPP-RA relaxation keeps, ``kind[joint]`` (e.g.
+            ``voltage[shoulder]``).
+        dropped: The limits it drops, each ``kind[joint]: reason``.
         margins: Per kept torque-like limit, the largest amount (N m at the joint) by which
             the linear bounds of friction, contact and back-EMF miss the exact terms along the
             relaxed optimum (x = γ̇² of the bound profile), in the last pass: how much the
@@ -143,14 +185,22 @@ class BoundResult:
             typically at mid speed where no optimum dwells).
         scheme: toppra discretisation scheme (``interpolation`` or ``collocation``).
         passes: Refinement passes on this grid.
-        history: t_f after each pass (s).
+        history: The TOPP-RA time after each pass (s).
         coarse_gridpoints: Size of the comparison grid, or None.
-        t_f_coarse: The bound on the comparison grid (s), or None.
+        t_f_coarse: The TOPP-RA bound on the comparison grid (s), or None.
         velocity_only_t_f: ∫ dγ / γ̇_max(γ) with γ̇_max = min_j v̄_j / |q'_j| (s): the
             minimum time under the speed limits alone (a weaker bound).
         x_domain: The chord domain X of the last pass on the grid (gridpoints,), (unit of γ
             per s)²: an upper bound on γ̇² at each grid point for every real rest-to-rest
             motion (up to the discretisation error), with REFINE_MARGIN slack.
+        toppra_t_f: The TOPP-RA relaxation's time (s); NaN on construction means t_f.
+        source: What gives t_f: ``toppra``, or ``<method>[<joint>]`` for a per-joint time,
+            method ``ruckig`` or ``closed_form`` (see :func:`rest_to_rest_time`).
+        joint_times: Per joint name, the minimum rest-to-rest time of that joint alone over
+            its net travel |Δq_j| under its own limits (s); 0 for a joint that ends where it
+            starts.
+        joint_methods: Per joint name, how its time was computed: ``ruckig`` or
+            ``closed_form``.
     """
 
     t_f: float
@@ -171,25 +221,60 @@ class BoundResult:
     t_f_coarse: float | None = None
     velocity_only_t_f: float = float("nan")
     x_domain: np.ndarray | None = None
+    toppra_t_f: float = float("nan")
+    source: str = TOPPRA_SOURCE
+    joint_times: dict[str, float] = field(default_factory=dict)
+    joint_methods: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        # A result built without the per-joint part is a pure TOPP-RA bound.
+        if np.isnan(self.toppra_t_f):
+            self.toppra_t_f = self.t_f
 
     @property
     def discretisation_change(self) -> float | None:
-        """Relative change of the bound from the comparison grid to this one, |Δt_f| / t_f."""
+        """Relative change of the TOPP-RA time from the comparison grid to this one.
+
+        |toppra_t_f − t_f_coarse| / toppra_t_f, or None without a comparison grid. The
+        per-joint times have no grid and do not enter it.
+        """
         if self.t_f_coarse is None:
             return None
-        return abs(self.t_f - self.t_f_coarse) / self.t_f
+        return abs(self.toppra_t_f - self.t_f_coarse) / self.toppra_t_f
+
+    @property
+    def uncertified(self) -> list[str]:
+        """The limits the bound does not certify, ``kind[joint]`` (e.g. ``jerk[rail]``).
+
+        These are the limits the TOPP-RA relaxation drops (``dropped`` without the reasons):
+        jerk, current rate, RMS current, and a voltage whose L dI/dt term is unbounded. None of
+        the bounds enforces them along the path, so ``t_f`` does not grow with them: how much
+        they lengthen the true minimum time is not measured. ``jerk[j]`` is listed even when
+        ``source`` is ``ruckig[j]``: that time accounts for joint j's jerk limit on its own
+        rest-to-rest move only, not for the jerk along the path (see the class docstring).
+        """
+        return [d.split(":", 1)[0].strip() for d in self.dropped]
 
     def summary(self) -> str:
-        """A one-line description."""
+        """A one-line description: the bound, its source, and the TOPP-RA relaxation."""
         extra = ""
         if self.t_f_coarse is not None:
             extra = (
                 f"; {self.coarse_gridpoints} points give {self.t_f_coarse:.6g} s "
                 f"(change {100 * self.discretisation_change:.3g} %)"
             )
+        if self.joint_times:
+            name = max(self.joint_times, key=self.joint_times.__getitem__)
+            joints = (
+                f"; slowest single joint {name} {self.joint_times[name]:.6g} s "
+                f"({self.joint_methods.get(name, '?')})"
+            )
+        else:
+            joints = ""
         return (
-            f"lower bound {self.t_f:.6g} s on {self.gridpoints} grid points ({self.scheme}, "
-            f"{self.passes} passes){extra}; speed limits alone {self.velocity_only_t_f:.6g} s"
+            f"lower bound {self.t_f:.6g} s from {self.source}: TOPP-RA {self.toppra_t_f:.6g} s "
+            f"on {self.gridpoints} grid points ({self.scheme}, {self.passes} passes){extra}"
+            f"{joints}; speed limits alone {self.velocity_only_t_f:.6g} s"
         )
 
 
@@ -409,7 +494,10 @@ def _limits(dynamics: PathDynamics, v: dict[str, np.ndarray]) -> tuple[list[_Lim
         )
     for spec in robot.joints:
         if spec.jerk_limit is not None:
-            dropped.append(f"jerk[{spec.name}]: third order, not a TOPP-RA constraint")
+            dropped.append(
+                f"jerk[{spec.name}]: third order, not a TOPP-RA constraint (only in the "
+                "joint's own rest-to-rest time)"
+            )
         d = spec.drive
         if d is not None and d.current_rate_limit is not None:
             dropped.append(f"current_rate[{spec.name}]: third order (used inside the voltage)")
@@ -753,6 +841,145 @@ def _bound_on_grid(
     return _GridBound(gamma, R, t, used, kept, rows, history)
 
 
+def _limit(value: float | None) -> float | None:
+    """A limit as given, or None when absent or infinite (no bound)."""
+    if value is None or math.isinf(value):
+        return None
+    if not value > 0:
+        raise ValueError(f"rest-to-rest time: a limit must be positive, got {value}")
+    return float(value)
+
+
+def _closed_form_time(
+    distance: float, velocity: float | None, acceleration: float | None, jerk: float | None
+) -> float:
+    """The exact rest-to-rest minimum time over distance >= 0 where a closed form exists.
+
+    Covers every case but the one with both an acceleration and a jerk limit (Ruckig's): speed
+    only, d/v; speed and acceleration, the trapezoid or triangle of speed; speed and jerk, the
+    bang-bang jerk profile (+j, −j, cruise, −j, +j). An absent speed limit is allowed only
+    with an acceleration or jerk limit.
+    """
+    d, v, a, j = distance, velocity, acceleration, jerk
+    if j is None:
+        if a is None:
+            if v is None:
+                raise ValueError("rest-to-rest time: no limit at all, the time is zero")
+            return d / v
+        if v is not None and d >= v * v / a:
+            return d / v + v / a  # trapezoid: accelerate to v in v/a, cruise, brake
+        return 2.0 * math.sqrt(d / a)  # triangle: the speed limit is never reached
+    if a is not None:
+        raise ValueError("rest-to-rest time: acceleration and jerk limits are Ruckig's case")
+    # Reaching speed w from rest takes 2 sqrt(w/j) (jerk +j then −j) over w sqrt(w/j).
+    if v is not None and d >= 2.0 * v * math.sqrt(v / j):
+        return d / v + 2.0 * math.sqrt(v / j)
+    return 4.0 * math.cbrt(d / (2.0 * j))
+
+
+def _ruckig_time(
+    distance: float, velocity: float | None, acceleration: float, jerk: float
+) -> float:
+    """Ruckig's time-optimal 1-DoF rest-to-rest duration over distance (s), or NaN on failure."""
+    inp = ruckig.InputParameter(1)
+    inp.current_position = [0.0]
+    inp.target_position = [distance]
+    # Velocities and accelerations at both ends default to zero: the rest states.
+    inp.max_velocity = [np.inf if velocity is None else velocity]
+    inp.max_acceleration = [acceleration]
+    inp.max_jerk = [jerk]
+    traj = ruckig.Trajectory(1)
+    try:
+        result = ruckig.Ruckig(1).calculate(inp, traj)
+    except RUCKIG_ERRORS as exc:  # raised, not returned, on numerically extreme inputs
+        first = next((line for line in str(exc).splitlines() if line.strip()), type(exc).__name__)
+        log.warning("Ruckig failed on a rest-to-rest move over %.6g: %s", distance, first)
+        return float("nan")
+    if result not in RUCKIG_OK:
+        log.warning("Ruckig failed on a rest-to-rest move over %.6g: %s", distance, result)
+        return float("nan")
+    return float(traj.duration)
+
+
+def rest_to_rest_time(
+    distance: float,
+    velocity: float | None,
+    acceleration: float | None = None,
+    jerk: float | None = None,
+) -> tuple[float, str]:
+    """The minimum time of a one-axis move between rest states under symmetric limits.
+
+    Rest means zero velocity and acceleration at both ends. Every motion of the axis between
+    those states over the net distance, within the limits, takes at least this long, whatever
+    it does in between: an excursion or a reversal only adds travel.
+
+    * Acceleration and jerk limits: Ruckig's time-optimal trajectory (``ruckig``).
+    * Jerk without an acceleration limit: the bang-bang jerk profile, the limit of the
+      seven-phase profile as the acceleration limit grows (``closed_form``). It is exact: its
+      peak acceleration is at most sqrt(v̄ j̄), so it is also the optimum under any
+      acceleration limit above that, and dropping the acceleration limit can only make the
+      optimum faster, never slower, than under such a limit.
+    * No jerk limit: the trapezoid or triangle of speed with v̄ and ā, or |d| / v̄ without ā
+      (``closed_form``).
+
+    Units are those of the axis: with d in rad (m), limits in rad/s, rad/s², rad/s³ (m/s, ...).
+
+    Args:
+        distance: The net travel d (rad or m); its sign does not matter.
+        velocity: |q̇| bound v̄ (> 0), None or inf for none.
+        acceleration: |q̈| bound ā (> 0), or None (or inf) for none.
+        jerk: |q⃛| bound j̄ (> 0), or None (or inf) for none.
+
+    Returns:
+        (time in s, method): method ``ruckig`` or ``closed_form``. Should Ruckig fail, the
+        time without the jerk limit is returned (a weaker but still valid lower bound), as
+        ``closed_form``.
+
+    Raises:
+        ValueError: On a non-positive limit, or a non-zero distance with no limit at all.
+    """
+    d = abs(float(distance))
+    v, a, j = _limit(velocity), _limit(acceleration), _limit(jerk)
+    if d == 0.0:
+        return 0.0, "closed_form"
+    if a is not None and j is not None:
+        t = _ruckig_time(d, v, a, j)
+        if np.isfinite(t):
+            return t, "ruckig"
+        j = None  # dropping the jerk limit relaxes the problem: still a lower bound
+    return _closed_form_time(d, v, a, j), "closed_form"
+
+
+def joint_rest_to_rest_times(dynamics: PathDynamics) -> tuple[dict[str, float], dict[str, str]]:
+    """Per joint, the minimum rest-to-rest time of that joint alone over its net travel.
+
+    The net travel is Δq_j = q_j(γ_f) − q_j(0) on the path tables; the limits are the joint's
+    own velocity, acceleration and jerk limits (:func:`rest_to_rest_time`).
+
+    Args:
+        dynamics: The path dynamics (robot and tables).
+
+    Returns:
+        (times, methods): per joint name, the time (s) and ``ruckig`` or ``closed_form``.
+    """
+    q = dynamics.tables["q"]
+    times, methods = {}, {}
+    for j, spec in enumerate(dynamics.robot.joints):
+        travel = float(q[j, -1] - q[j, 0])
+        times[spec.name], methods[spec.name] = rest_to_rest_time(
+            travel, spec.velocity_limit, spec.acceleration_limit, spec.jerk_limit
+        )
+        log.debug(
+            "joint %s alone: %.6g %s rest to rest in %.9g s (%s)",
+            spec.name,
+            travel,
+            spec.unit,
+            times[spec.name],
+            methods[spec.name],
+        )
+    return times, methods
+
+
 def lower_bound(
     dynamics: PathDynamics,
     gridpoints: int = 1000,
@@ -761,7 +988,10 @@ def lower_bound(
     passes: int = 8,
     tolerance: float = 1e-5,
 ) -> BoundResult:
-    """A lower bound on the minimum rest-to-rest time along the path, by TOPP-RA.
+    """A lower bound on the minimum rest-to-rest time along the path.
+
+    The larger of the TOPP-RA relaxation's time and each joint's own rest-to-rest time over
+    its net travel (:func:`joint_rest_to_rest_times`); see the module docstring.
 
     Args:
         dynamics: The path dynamics (robot, joint path and tables).
@@ -776,7 +1006,8 @@ def lower_bound(
         tolerance: Refinement stops when t_f changes by less than this, relative.
 
     Returns:
-        The bound, the relaxed optimum's profile and the relaxation's description.
+        The bound, what gives it, the relaxed optimum's profile and the relaxation's
+        description.
 
     Raises:
         InfeasibleError: If the path is infeasible even at rest at its ends (holding torque
@@ -792,8 +1023,16 @@ def lower_bound(
         n_coarse = max(3, gridpoints // 2) if compare_gridpoints == -1 else compare_gridpoints
         t_coarse = _bound_on_grid(dynamics, n_coarse, scheme, passes, tolerance).history[-1]
     sd = np.sqrt(fine.R)
+    toppra_t_f = float(fine.t[-1])
+    joint_times, joint_methods = joint_rest_to_rest_times(dynamics)
+    t_f, source = toppra_t_f, TOPPRA_SOURCE
+    for name, t_joint in joint_times.items():
+        # Strictly larger only: on a tie the path relaxation, which sees every limit it keeps
+        # along the whole path, is named.
+        if t_joint > t_f:
+            t_f, source = t_joint, f"{joint_methods[name]}[{name}]"
     result = BoundResult(
-        t_f=float(fine.t[-1]),
+        t_f=t_f,
         gridpoints=gridpoints,
         solve_time_s=time.perf_counter() - t0,
         gamma=fine.gamma,
@@ -811,6 +1050,10 @@ def lower_bound(
         t_f_coarse=t_coarse,
         velocity_only_t_f=velocity_limited_time(dynamics),
         x_domain=fine.xdom,
+        toppra_t_f=toppra_t_f,
+        source=source,
+        joint_times=joint_times,
+        joint_methods=joint_methods,
     )
     log.info("%s (%.3g s)", result.summary(), result.solve_time_s)
     return result

@@ -353,9 +353,17 @@ def summary(plan: Any, files: list[Path], rate: float, rows: int, times: dict[st
             f"lower bound   {plan.lower_bound:.6g} s"
             + ("" if gap is None else f" (t_f is {100 * gap:.3g} % above)")
         )
+        if plan.uncertified_active:
+            lines += textwrap.wrap(
+                f"the bound does not model {', '.join(plan.uncertified_active)}, which the "
+                "plan reaches: the gap is still an upper bound on the distance to the optimum but "
+                "may overstate it",
+                width=100, initial_indent=" " * 14, subsequent_indent=" " * 14,
+            )
     for key, label in (("bound_error", "lower bound"), ("simulation_error", "simulation")):
         if key in plan.extras:
             lines.append(f"{label:<13} not available: {plan.extras[key]}")
+    lines += [f"warning       {text}" for text in plan.warnings]
     sim = plan.extras.get("simulation")
     if sim is not None:
         lines.append(

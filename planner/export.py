@@ -282,6 +282,9 @@ def report_dict(
         "lower_bound_error": plan.extras.get("bound_error"),
         "simulation_error": plan.extras.get("simulation_error"),
         "gap": plan.gap,
+        "gap_does_not_certify": plan.uncertified_active,
+        "lower_bound_source": getattr(plan.extras.get("bound"), "source", None),
+        "warnings": plan.warnings,
         "path": {
             "type": plan.path.kind,
             "gamma_end": plan.path.gamma_end,

@@ -21,7 +21,7 @@ import numpy as np
 
 from planner.dynamics import PathDynamics, evaluate
 from planner.limits import Limit, pointwise_limits, rms_limits
-from planner.timing import BSplineTiming, Timing
+from planner.timing import Timing
 
 
 def drive_model(dynamics: PathDynamics, limits: list[Limit], rms: list[Limit]) -> ca.Function:
@@ -84,10 +84,13 @@ def quadrature_weights(tau: np.ndarray) -> np.ndarray:
 class IterationReporter(ca.Callback):
     """Reports IPOPT iterations (t_f and worst constraint violation) to a progress callback."""
 
-    def __init__(self, nx: int, lbg: np.ndarray, ubg: np.ndarray, n_params: int, report: Any):
+    def __init__(
+        self, nx: int, lbg: np.ndarray, ubg: np.ndarray, n_params: int, t_scale: float,
+        report: Any,
+    ):
         ca.Callback.__init__(self)
         self.nx, self.ng = nx, lbg.size
-        self.n_params = n_params
+        self.n_params, self.t_scale = n_params, t_scale
         self.lbg, self.ubg = lbg, ubg
         self.report = report
         self.iteration = 0
@@ -127,19 +130,42 @@ class IterationReporter(ca.Callback):
         viol = float(np.max(np.maximum(self.lbg - g, g - self.ubg), initial=0.0))
         self.iteration += 1
         self.report(
-            {"iteration": self.iteration, "t_f": float(x[self.n_params]), "violation": viol}
+            {"iteration": self.iteration, "t_f": float(x[self.n_params]) * self.t_scale,
+             "violation": viol}
         )
         return [0]
+
+
+@dataclass
+class Scales:
+    """The NLP's unknowns in scaled units, so that long moves and short knot spans converge.
+
+    In τ units a timing's derivatives span many orders of magnitude (γ ~ γ_f but
+    γ_τττ ~ γ⃛ t_f³, and a short knot span multiplies its basis derivatives by 1/h^r). IPOPT's
+    constraint tolerance is absolute, so every unknown is divided by its natural size:
+    the timing parameters by γ_f, t_f by a reference time, each lifted derivative by the
+    largest value the family could give it at that sample (γ_f times the basis row's 1-norm).
+
+    Attributes:
+        params: Scale of the timing parameters (unit of γ).
+        t_f: Scale of t_f (s).
+        lifted: Scale of each lifted derivative, (4, K) (unit of γ).
+    """
+
+    params: float
+    t_f: float
+    lifted: np.ndarray
 
 
 @dataclass
 class Problem:
     """A built minimum-time problem, ready for IPOPT.
 
-    The unknowns are w = [x, t_f, Γ, E]: the timing parameters, the final time, the lifted
-    γ-derivatives at the samples (4 per sample) and, per RMS limit, the running quadrature of
-    I²/Ī_c² (one per sample). Lifting keeps every constraint row and column sparse, so that
-    CasADi's coloured Jacobian and Hessian cost grows linearly with the samples.
+    The unknowns are w = [x̂, t̂_f, Γ̂, E], all scaled (see :class:`Scales`): the timing
+    parameters, the final time, the lifted γ-derivatives at the samples (4 per sample) and,
+    per RMS limit, the running quadrature of I²/Ī_c² (one per sample). Lifting keeps every
+    constraint row and column sparse, so that CasADi's coloured Jacobian and Hessian cost
+    grows linearly with the samples.
 
     Attributes:
         timing: The γ(τ) family.
@@ -148,12 +174,14 @@ class Problem:
         limits: Pointwise limits (rows in sample-major order).
         rms: RMS limits.
         solver: The CasADi ``nlpsol`` (IPOPT).
-        lbx, ubx: Bounds of the unknowns.
+        lbx, ubx: Bounds of the (scaled) unknowns.
         lbg, ubg: Bounds of the constraints.
         labels: Per constraint row, (name, sample index or -1), to report the worst.
         build_time_s: Time to build (s).
+        scales: The unknowns' scales.
         functions: The named CasADi functions (``drive_model``, ``limits_at_sample``,
-            ``point``, ``constraints``).
+            ``point``).
+        reporter: The IPOPT iteration callback, if progress is reported.
     """
 
     timing: Timing
@@ -168,9 +196,9 @@ class Problem:
     ubg: np.ndarray
     labels: list[tuple[str, int]]
     build_time_s: float
+    scales: Scales
     functions: dict[str, ca.Function] = field(default_factory=dict)
     reporter: Any = None
-    lifted: bool = True
 
     @property
     def n_params(self) -> int:
@@ -178,36 +206,14 @@ class Problem:
         return self.timing.n_params
 
     def initial_point(self, x: np.ndarray, t_f: float) -> np.ndarray:
-        """The full unknown vector w consistent with (x, t_f)."""
+        """The full (scaled) unknown vector w consistent with (x, t_f) in physical units."""
         return np.array(self.functions["point"](x, t_f)).ravel()
 
     def split(self, w: np.ndarray) -> tuple[np.ndarray, float]:
-        """(x, t_f) from the full unknown vector."""
+        """(x, t_f) in physical units from the full unknown vector."""
         w = np.asarray(w, dtype=float).ravel()
-        return w[: self.n_params], float(w[self.n_params])
-
-    def constraint_values(self, x: np.ndarray, t_f: float) -> np.ndarray:
-        """All constraint rows at (x, t_f), the lifted unknowns consistent with x."""
-        return np.array(self.functions["constraints"](self.initial_point(x, t_f))).ravel()
-
-    def row_keys(self) -> list[tuple[Any, ...]]:
-        """A key per constraint row that survives re-sampling: (name, τ, occurrence)."""
-        seen: dict[tuple[Any, ...], int] = {}
-        keys = []
-        for name, k in self.labels:
-            base = (name, None if k < 0 else round(float(self.tau[k]), 12))
-            seen[base] = seen.get(base, -1) + 1
-            keys.append((*base, seen[base]))
-        return keys
-
-    def variable_keys(self) -> list[tuple[Any, ...]]:
-        """A key per unknown that survives re-sampling."""
-        keys: list[tuple[Any, ...]] = [("x", i) for i in range(self.n_params)] + [("t_f",)]
-        taus = [round(float(t), 12) for t in self.tau]
-        if self.lifted:
-            keys += [("lifted", t, r) for t in taus for r in range(4)]
-        keys += [("running", t, r) for t in taus for r in range(len(self.rms))]
-        return keys
+        n = self.n_params
+        return w[:n] * self.scales.params, float(w[n]) * self.scales.t_f
 
     @property
     def n_constraints(self) -> int:
@@ -221,19 +227,9 @@ class Problem:
         name, k = self.labels[i]
         return float(viol[i]), name, k
 
-    def worst_limit(self, g: np.ndarray) -> tuple[float, str, int]:
-        """The pointwise or RMS limit closest to (or furthest beyond) its bound."""
-        n = len(self.limits) * self.tau.size
-        first = 4 * self.tau.size if self.lifted else 0
-        rows = slice(first, first + n)
-        vals = np.abs(g[rows])
-        i = int(np.argmax(vals))
-        name, k = self.labels[rows.start + i]
-        return float(vals[i]), name, k
-
 
 #: IPOPT options of every solve (PlanOptions.ipopt overrides them). Constraint violations are
-#: held to 1e-8 in the limits' own (relative) units, well inside the dense check's 1e-6.
+#: held to 1e-8 in scaled units (the limits are relative), well inside the dense check's 1e-6.
 IPOPT_DEFAULTS: dict[str, Any] = {
     "print_level": 0,
     "sb": "yes",
@@ -246,6 +242,37 @@ IPOPT_DEFAULTS: dict[str, Any] = {
 }
 
 
+class _Rows:
+    """Constraint rows with their bounds and labels, collected in order."""
+
+    def __init__(self) -> None:
+        self.exprs: list[Any] = []
+        self.lo: list[np.ndarray] = []
+        self.hi: list[np.ndarray] = []
+        self.labels: list[tuple[str, int]] = []
+
+    def add(self, expr: Any, lo: Any, hi: Any, names: list[tuple[str, int]]) -> None:
+        self.exprs.append(expr)
+        self.lo.append(np.broadcast_to(lo, (len(names),)).astype(float))
+        self.hi.append(np.broadcast_to(hi, (len(names),)).astype(float))
+        self.labels.extend(names)
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.concatenate(self.lo), np.concatenate(self.hi)
+
+
+def problem_scales(timing: Timing, tau: np.ndarray, t_ref: float) -> Scales:
+    """Scales of the unknowns: γ_f, the reference time, the basis rows' reach (see Scales).
+
+    All ones for a family that is not to be scaled (Timing.scaled).
+    """
+    if not timing.scaled:
+        return Scales(params=1.0, t_f=1.0, lifted=np.ones((4, tau.size)))
+    reach = timing.derivative_reach(tau)  # (4, K): largest |γ^(r)(τ_k)| per unit γ_f
+    lifted = np.maximum(reach, 1e-9 * reach.max(axis=1, keepdims=True)) * timing.gamma_end
+    return Scales(params=timing.gamma_end, t_f=float(t_ref), lifted=lifted)
+
+
 def build_problem(
     dynamics: PathDynamics,
     timing: Timing,
@@ -254,31 +281,21 @@ def build_problem(
     t_f_bounds: tuple[float, float] = (1e-3, 1e4),
     report: Any = None,
     backoff: float = 0.0,
-    lift: bool = True,
-    regularisation: float = 0.0,
-    anchor: np.ndarray | None = None,
+    t_ref: float | None = None,
 ) -> Problem:
     """Build the NLP for a timing family and a set of constraint samples.
 
     Args:
         dynamics: The path dynamics.
-        timing: The family (BSplineTiming or PaperTiming).
+        timing: The family.
         tau: Sorted constraint samples in [0, 1] (0 and 1 included).
         ipopt: IPOPT options (merged over the defaults).
-        t_f_bounds: Bounds on t_f (s), 0 < lower < upper; planner.solve widens the upper one
-            to 100 times the starting t_f when that exceeds 1e4 s.
+        t_f_bounds: Bounds on t_f (s), 0 < lower < upper.
         report: Called with {iteration, t_f, violation} after each IPOPT iteration, or None.
         backoff: Relative tightening of every limit at the samples (>= 0), so that the
             small overshoots between samples stay within the true limits.
-        lift: Make the sampled γ-derivatives unknowns (default). Lifted samples carry the
-            bounds 0 <= γ <= γ_f, γ̇ >= 0 so that IPOPT never looks the tables up off the
-            path, and keep the derivatives' sparsity simple (measured: without lifting
-            CasADi's Jacobian and Hessian evaluation is several times slower).
-        regularisation: Weight ε of ε·mean((x − anchor)²) added to t_f. The paper's family
-            is over-parameterised (24 coefficients span a 3-dimensional set of γ), so its
-            optimum is a manifold of x; a tiny ε picks the point nearest the start and makes
-            the Hessian regular, at a cost in t_f of order ε.
-        anchor: The point x is drawn to (default 0).
+        t_ref: Scale of t_f (s): the expected final time (default: the geometric mean of
+            the bounds).
 
     Returns:
         The problem.
@@ -287,119 +304,92 @@ def build_problem(
     robot = dynamics.robot
     limits, rms = pointwise_limits(robot), rms_limits(robot)
     tau = np.asarray(tau, dtype=float)
-    K, R = tau.size, len(rms)
-    x = ca.MX.sym("x", timing.n_params)
-    tf = ca.MX.sym("t_f")
-    lifted = ca.MX.sym("gamma_samples", 4, K if lift else 0)
+    K, R, n = tau.size, len(rms), timing.n_params
+    scales = problem_scales(timing, tau, t_ref or float(np.sqrt(np.prod(t_f_bounds))))
+    x_hat = ca.MX.sym("x", n)
+    tf_hat = ca.MX.sym("t_f")
+    lifted_hat = ca.MX.sym("gamma_samples", 4, K)
     running = ca.MX.sym("rms_running", R, K)
-    gam = timing.derivatives(x, tau)  # each (K, 1), linear in x for a B-spline
-    gam_k = ca.horzcat(*gam).T  # (4, K)
-    samples = lifted if lift else gam_k
+    x, tf = x_hat * scales.params, tf_hat * scales.t_f
+    lifted = lifted_hat * ca.DM(scales.lifted)
+    gam_k = ca.horzcat(*timing.derivatives(x, tau)).T  # (4, K), affine in x
     model = drive_model(dynamics, limits, rms)
     per_sample = limits_at_sample(dynamics, model)
     mapped = per_sample.map(K)
     lim_vals, rms_vals = mapped(
-        samples[0, :], samples[1, :], samples[2, :], samples[3, :], ca.repmat(tf, 1, K)
+        lifted[0, :], lifted[1, :], lifted[2, :], lifted[3, :], ca.repmat(tf, 1, K)
     )
     w_quad = quadrature_weights(tau)
-
-    rows, lbg, ubg, labels = [], [], [], []
-
-    def add(expr: Any, lo: Any, hi: Any, names: list[tuple[str, int]]) -> None:
-        rows.append(expr)
-        lbg.append(np.broadcast_to(lo, (len(names),)).astype(float))
-        ubg.append(np.broadcast_to(hi, (len(names),)).astype(float))
-        labels.extend(names)
-
-    if lift:
-        # Γ = B x (sample-major: the four derivatives of sample 0, then of sample 1, ...).
-        add(
-            ca.vec(lifted - gam_k),
-            0.0,
-            0.0,
-            [("lifting", k) for k in range(K) for _ in range(4)],
-        )
+    rows = _Rows()
+    # Γ̂ = B x / S (sample-major: the four derivatives of sample 0, then of sample 1, ...).
+    rows.add(ca.vec(lifted_hat - gam_k / ca.DM(scales.lifted)), 0.0, 0.0,
+             [("lifting", k) for k in range(K) for _ in range(4)])
     tight = 1.0 - backoff
-    add(ca.vec(lim_vals), -tight, tight, [(lim.name, k) for k in range(K) for lim in limits])
+    rows.add(ca.vec(lim_vals), -tight, tight, [(lim.name, k) for k in range(K) for lim in limits])
     if R:
         # Running trapezoid sum E_k = E_{k-1} + w_k I_k²/Ī²; E_K <= 1 is the RMS limit.
         prev = ca.horzcat(ca.MX.zeros(R, 1), running[:, :-1])
-        add(
-            ca.vec(running - prev - rms_vals * ca.repmat(ca.DM(w_quad).T, R, 1)),
-            0.0,
-            0.0,
-            [(lim.name + " quadrature", k) for k in range(K) for lim in rms],
-        )
-    if isinstance(timing, BSplineTiming):
-        D, b = timing.monotonicity()
-        add(
-            ca.mtimes(ca.DM(D), x) + ca.DM(b),
-            0.0,
-            np.inf,
-            [("monotone control points", i) for i in range(D.shape[0])],
-        )
-    g = ca.vertcat(*rows)
-    w = ca.vertcat(x, tf, ca.vec(lifted), ca.vec(running))
-    n = timing.n_params
-    lbx = np.full(w.numel(), -np.inf)
-    ubx = np.full(w.numel(), np.inf)
-    lbx[n], ubx[n] = t_f_bounds
-    if lift:
-        # Table 1's γ >= 0 and γ̇ >= 0 at every sample, and γ <= γ_f, as bounds on the
-        # lifted samples: IPOPT keeps bounds satisfied at every iterate, so the tables are
-        # never looked up off the path, even from the paper's random start.
-        lbx[n + 1 : n + 1 + 4 * K : 4] = 0.0
-        ubx[n + 1 : n + 1 + 4 * K : 4] = timing.gamma_end
-        lbx[n + 1 + 1 : n + 1 + 4 * K : 4] = 0.0
-    if isinstance(timing, BSplineTiming):
-        # Control points in [0, γ_f] keep γ(τ) in [0, γ_f] (convex hull) at every iterate.
-        lbx[:n] = 0.0
-        ubx[:n] = timing.gamma_end
-    if R:
-        ubx[-R:] = tight**2  # the running sums' last column: the RMS limits
+        rows.add(ca.vec(running - prev - rms_vals * ca.repmat(ca.DM(w_quad).T, R, 1)), 0.0, 0.0,
+                 [(lim.name + " quadrature", k) for k in range(K) for lim in rms])
+    for con in timing.constraints():
+        rows.add(ca.mtimes(ca.DM(con.matrix), x_hat) + ca.DM(con.offset) / scales.params,
+                 0.0, np.inf, [(con.name, i) for i in range(con.matrix.shape[0])])
+    w = ca.vertcat(x_hat, tf_hat, ca.vec(lifted_hat), ca.vec(running))
+    lbx, ubx = _variable_bounds(timing, scales, K, R, t_f_bounds, tight)
+    lbg, ubg = rows.bounds()
     opts: dict[str, Any] = {"print_time": False, "ipopt": dict(IPOPT_DEFAULTS)}
     if ipopt:
         opts["ipopt"].update(ipopt)
-    lbg_all, ubg_all = np.concatenate(lbg), np.concatenate(ubg)
     reporter = None
     if report is not None:
-        reporter = IterationReporter(w.numel(), lbg_all, ubg_all, timing.n_params, report)
+        reporter = IterationReporter(w.numel(), lbg, ubg, n, scales.t_f, report)
         opts["iteration_callback"] = reporter
-    objective = tf
-    if regularisation > 0:
-        ref = ca.DM(np.zeros(n) if anchor is None else np.asarray(anchor, dtype=float))
-        objective = tf + regularisation * ca.sumsqr(x - ref) / n
-    solver = ca.nlpsol("min_time", "ipopt", {"x": w, "f": objective, "g": g}, opts)
-    # A consistent full point from (x, t_f): lifted samples and running RMS sums.
+    solver = ca.nlpsol("min_time", "ipopt", {"x": w, "f": tf_hat, "g": ca.vertcat(*rows.exprs)},
+                       opts)
+    point = _point_function(timing, tau, mapped, w_quad, scales, R)
+    return Problem(
+        timing=timing, dynamics=dynamics, tau=tau, limits=limits, rms=rms, solver=solver,
+        lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, labels=rows.labels,
+        build_time_s=time.perf_counter() - start, scales=scales,
+        functions={"drive_model": model, "limits_at_sample": per_sample, "point": point},
+        reporter=reporter,
+    )
+
+
+def _variable_bounds(
+    timing: Timing, scales: Scales, K: int, R: int, t_f_bounds: tuple[float, float],
+    tight: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of w = [x̂, t̂_f, Γ̂ (4 per sample), E (R per sample)]."""
+    n = timing.n_params
+    lo, hi = timing.parameter_bounds()
+    lifted_lo = np.full((4, K), -np.inf)
+    lifted_hi = np.full((4, K), np.inf)
+    # Table 1's γ >= 0 and γ̇ >= 0 at every sample, and γ <= γ_f, as bounds on the lifted
+    # samples: IPOPT keeps bounds satisfied at every iterate, so the tables are never looked
+    # up off the path, even from the paper's random start.
+    lifted_lo[0], lifted_hi[0] = 0.0, timing.gamma_end / scales.lifted[0]
+    lifted_lo[1] = 0.0
+    running_hi = np.full((R, K), np.inf)
+    running_hi[:, -1] = tight**2  # the running sums' last column: the RMS limits
+    lbx = np.concatenate([lo / scales.params, [t_f_bounds[0] / scales.t_f],
+                          lifted_lo.ravel(order="F"), np.full(R * K, -np.inf)])
+    ubx = np.concatenate([hi / scales.params, [t_f_bounds[1] / scales.t_f],
+                          lifted_hi.ravel(order="F"), running_hi.ravel(order="F")])
+    assert lbx.size == n + 1 + 4 * K + R * K
+    return lbx, ubx
+
+
+def _point_function(
+    timing: Timing, tau: np.ndarray, mapped: ca.Function, w_quad: np.ndarray, scales: Scales,
+    R: int,
+) -> ca.Function:
+    """``point(x, t_f) -> w``: the scaled unknowns consistent with (x, t_f) in physical units."""
+    K = tau.size
+    x, tf = ca.MX.sym("x", timing.n_params), ca.MX.sym("t_f")
+    gam_k = ca.horzcat(*timing.derivatives(x, tau)).T
     _, rms_at_x = mapped(gam_k[0, :], gam_k[1, :], gam_k[2, :], gam_k[3, :], ca.repmat(tf, 1, K))
     cum = ca.cumsum(rms_at_x * ca.repmat(ca.DM(w_quad).T, R, 1), 1) if R else ca.MX(0, K)
-    point = ca.Function(
-        "point",
-        [x, tf],
-        [ca.vertcat(x, tf, ca.vec(gam_k if lift else lifted), ca.vec(cum))],
-        ["x", "t_f"],
-        ["w"],
-    )
-    constraints = ca.Function("constraints", [w], [g], ["w"], ["g"])
-    return Problem(
-        timing=timing,
-        dynamics=dynamics,
-        tau=tau,
-        limits=limits,
-        rms=rms,
-        solver=solver,
-        lbx=lbx,
-        ubx=ubx,
-        lbg=lbg_all,
-        ubg=ubg_all,
-        labels=labels,
-        build_time_s=time.perf_counter() - start,
-        functions={
-            "drive_model": model,
-            "limits_at_sample": per_sample,
-            "point": point,
-            "constraints": constraints,
-        },
-        reporter=reporter,
-        lifted=lift,
-    )
+    w = ca.vertcat(x / scales.params, tf / scales.t_f, ca.vec(gam_k / ca.DM(scales.lifted)),
+                   ca.vec(cum))
+    return ca.Function("point", [x, tf], [w], ["x", "t_f"], ["w"])

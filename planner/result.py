@@ -122,6 +122,8 @@ class Plan:
         verification: The independent dense-grid verification (planner.verify), if run.
         lower_bound: A lower bound on the minimum time (s), if computed.
         extras: Other results (simulation, timings) by name.
+        warnings: What went wrong on the way without costing the plan (e.g. a refinement
+            round that failed, so a slower verified plan was kept).
     """
 
     method: str
@@ -141,6 +143,7 @@ class Plan:
     verification: Any = None
     lower_bound: float | None = None
     extras: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def gap(self) -> float | None:
@@ -148,6 +151,20 @@ class Plan:
         if self.lower_bound is None or self.lower_bound <= 0:
             return None
         return self.t_f / self.lower_bound - 1.0
+
+    @property
+    def uncertified_active(self) -> list[str]:
+        """Active limits that the lower bound does not model, so the gap cannot be tight.
+
+        The bound stays a bound (dropping a limit only lowers it), but with one of these
+        active the true minimum time may lie well above it: the gap still bounds how far the
+        plan is from optimal, and may overstate it by that limit's share of t_f.
+        """
+        bound = self.extras.get("bound")
+        if bound is None:
+            return []
+        dropped = set(bound.uncertified)
+        return [name for name in self.active_limits if name in dropped]
 
     @property
     def active_limits(self) -> list[str]:

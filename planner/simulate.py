@@ -16,7 +16,9 @@ contact vanish at rest in the smoothed model).
 
 The electrical time constants L/R (0.02–0.3 ms for the SCARA's motors) are four to five orders
 of magnitude below the motion's duration, so the system is stiff: it is integrated with an
-implicit method (scipy's Radau, or LSODA/BDF) at tight tolerances. U(t) is sampled from the plan
+implicit method (scipy's Radau, or LSODA/BDF) at tight tolerances, given the right-hand side's
+exact Jacobian (Pinocchio's ABA derivatives and the chain rule through the friction, contact and
+drive torques) instead of finite differences of it. U(t) is sampled from the plan
 on a fine grid and interpolated by cubic splines, one per interval between the timing's knots
 (U is only C¹ across a degree-5 B-spline's knots), sampled up to 20 times denser where a
 joint's Coulomb friction turns (|q̇| < 5 ε: tanh(q̇/ε) switches within ~ε/|q̈|, milliseconds in a fast
@@ -32,24 +34,75 @@ measured deviation is therefore a consistency check of the whole pipeline (plan 
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from scipy.integrate import solve_ivp
+from scipy.integrate import Radau, solve_ivp
 from scipy.interpolate import CubicSpline, PPoly
+from scipy.linalg import get_lapack_funcs
+from scipy.sparse import issparse
 
 from planner.errors import SolverError
 from planner.kinematics import motion_matrix
 
 log = logging.getLogger(__name__)
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+LOCAL = pin.ReferenceFrame.LOCAL
 
 METHODS = ("Radau", "BDF", "LSODA")
+
+_LAPACK: dict[tuple[str, np.dtype], Any] = {}
+
+
+def _lapack(name: str, dtype: np.dtype) -> Any:
+    """The LAPACK routine ``name`` for arrays of ``dtype``, looked up once per dtype."""
+    key = (name, np.dtype(dtype))
+    if key not in _LAPACK:
+        _LAPACK[key] = get_lapack_funcs((name,), dtype=key[1])[0]
+    return _LAPACK[key]
+
+
+class LapackRadau(Radau):
+    """scipy's Radau with its LU factorisations and solves sent straight to LAPACK.
+
+    Radau factors two small matrices and solves with them several times per step; on a state
+    of a few entries scipy.linalg's argument checks and batching wrappers (``lu_factor``,
+    ``lu_solve``) cost more than the LAPACK calls they wrap. The same ``getrf``/``getrs``
+    routines are called, with the same (lu, piv) pair, so the results are unchanged. Should a
+    scipy version no longer keep these hooks as ``lu`` and ``solve_lu``, the solver is plain
+    Radau.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        hooks = callable(getattr(self, "lu", None)) and callable(getattr(self, "solve_lu", None))
+        if hooks and not issparse(self.J):  # a sparse Jacobian keeps scipy's splu
+            self.lu = self._lu
+            self.solve_lu = self._solve_lu
+
+    def _lu(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """LU factors (lu, piv) of the square matrix a, as scipy.linalg.lu_factor."""
+        self.nlu += 1
+        lu, piv, info = _lapack("getrf", a.dtype)(a, overwrite_a=True)
+        if info < 0:  # an illegal argument: a bug, not a singular matrix
+            raise ValueError(f"getrf: illegal value in argument {-info}")
+        return lu, piv
+
+    @staticmethod
+    def _solve_lu(factors: tuple[np.ndarray, np.ndarray], b: np.ndarray) -> np.ndarray:
+        """Solve a x = b from a's LU factors, as scipy.linalg.lu_solve."""
+        lu, piv = factors
+        x, info = _lapack("getrs", lu.dtype)(lu, piv, b, overwrite_b=True)
+        if info < 0:
+            raise ValueError(f"getrs: illegal value in argument {-info}")
+        return x
 
 
 @dataclass
@@ -124,10 +177,48 @@ class SimulationResult:
         )
 
 
+class PiecewiseCubic:
+    """A piecewise cubic in t, fast to evaluate at one instant.
+
+    The integrator asks for U(t) at one t per right-hand side; scipy's PPoly spends most of
+    its time there in argument checks, so a scalar t is looked up by bisection and evaluated
+    by one dot product with its piece's coefficients. Arrays of t go through PPoly.
+
+    Args:
+        c: Coefficients (4, m, n) of m cubic pieces of n signals, highest power first (as
+            PPoly's ``c``; units of the signal per s^k).
+        x: Breakpoints (m + 1,), s, increasing.
+    """
+
+    def __init__(self, c: np.ndarray, x: np.ndarray) -> None:
+        self.ppoly = PPoly(c, x)
+        self._x = [float(v) for v in x]
+        # One contiguous (4, n) block per piece, so that a lookup touches one slab.
+        self._c = np.ascontiguousarray(np.moveaxis(np.asarray(c, dtype=float), 1, 0))
+        self._last = self._c.shape[0] - 1
+
+    def __call__(self, t: Any) -> np.ndarray:
+        """The signals at t (s): (n,) for a scalar t, else (K, n); the end pieces extrapolate."""
+        if not isinstance(t, float | int):
+            if np.ndim(t):
+                return self.ppoly(t)
+            t = float(t)
+        k = min(max(bisect.bisect_right(self._x, t) - 1, 0), self._last)
+        h = t - self._x[k]
+        return np.array([h * h * h, h * h, h, 1.0]).dot(self._c[k])
+
+
 class ArmModel:
     """The arm, its friction and contact, and its motor circuits as an ODE right-hand side.
 
-    The state is y = [q, q̇, I_k] with one current per drive whose inductance is positive.
+    The state is y = [q, q̇, I_k] with one current per drive whose inductance is positive
+    (q and q̇ in the model's order). Besides dy/dt (:meth:`rhs`) it provides its exact
+    Jacobian (:meth:`jac`) for the implicit integrators.
+
+    Everything but the ABA, the Coulomb friction and the contact is linear in the state, so it
+    is held as matrices built once: the drive and viscous torque B y + T_u(t) and the circuits'
+    dI/dt = A y + I_u(t). T_u and I_u depend on t alone (through U(t) and the planned torque)
+    and are cached for the few instants the integrator revisits within a step.
 
     Args:
         robot: The robot (planner.robot.Robot).
@@ -136,19 +227,26 @@ class ArmModel:
             if every joint has a drive.
     """
 
+    #: Instants whose inputs are kept: a Radau step evaluates at three stage times (the last
+    #: is the step's end, where the next step starts) in every Newton iteration.
+    CACHE_SIZE = 8
+
     def __init__(self, robot: Any, voltage: Any, torque: Any = None) -> None:
         self.robot = robot
         self.model = robot.model
         self.data = robot.model.createData()
+        #: Separate data for the contact's kinematic derivatives, so that they cannot
+        #: disturb what the dynamics' derivatives leave in ``data``.
+        self.kdata = robot.model.createData()
         self.nq = robot.nq
         self.voltage = voltage
         self.torque = torque
         joints = robot.joints
-        self.idx = np.array([j.index for j in joints])
+        self.idx = np.array([j.index for j in joints], dtype=int)
         self.coulomb = np.array([j.friction.coulomb for j in joints])
         self.viscous = np.array([j.friction.viscous for j in joints])
         self.eps = np.array([j.friction.smoothing_velocity for j in joints])
-        self.driven = np.array([j.drive is not None for j in joints])
+        self.driven = np.array([j.drive is not None for j in joints], dtype=bool)
         if not self.driven.all() and torque is None:
             raise SolverError("simulation: a joint has no drive but no planned torque is given")
 
@@ -160,61 +258,231 @@ class ArmModel:
         self.L = par("inductance")
         self.Kb = par("back_emf_constant")
         self.NKm = np.array([j.drive.torque_per_amp if j.drive else 0.0 for j in joints])
-        #: Joints whose current is a state (driven, L > 0) and those where it is algebraic.
+        #: Joints whose current is a state (driven, L > 0), algebraic (L = 0) or absent.
         self.states = np.flatnonzero(self.driven & (self.L > 0))
         self.algebraic = np.flatnonzero(self.driven & (self.L <= 0))
+        self.free = np.flatnonzero(~self.driven)
         self.contact = robot.contact
         self.fid = robot.tool_frame_id
+        self._build_linear_part()
+        self._cache: dict[float, tuple[np.ndarray, np.ndarray | None]] = {}
+
+    def _build_linear_part(self) -> None:
+        """The per-joint parameters as arrays and matrices in the state's order."""
+        n = self.nq
+        n2 = 2 * n
+        s, a = self.states, self.algebraic
+        ns = s.size
+        self._n2 = n2
+        self._size = n2 + ns
+        emf = self.Kb * self.gear  # V s/rad: back-EMF per joint speed, K_b N
+        # Coulomb friction K_c tanh(q̇/ε), vectorised in the model's velocity order.
+        self._kc = np.zeros(n)
+        self._kv = np.zeros(n)
+        self._inv_eps = np.ones(n)
+        self._kc[self.idx] = self.coulomb
+        self._kv[self.idx] = self.viscous
+        self._inv_eps[self.idx] = 1.0 / self.eps
+        # The drive torque's state-dependent part B_d y: N K_m I for current states and
+        # −N K_m K_b N q̇ / R (the back-EMF) for algebraic currents, N m.
+        B = np.zeros((n, self._size))
+        B[self.idx[s], n2 + np.arange(ns)] = self.NKm[s]
+        B[self.idx[a], n + self.idx[a]] = -self.NKm[a] * emf[a] / self.R[a]
+        self._B_drive = B
+        # The right-hand side folds the viscous friction −K_v q̇ into the same product.
+        self._B = B.copy()
+        self._B[self.idx, n + self.idx] -= self.viscous
+        # T_u = G U + P T_c: N K_m U / R of algebraic currents and the planned torque of
+        # joints without a drive, scattered to the model's order.
+        self._G = np.zeros((n, n))
+        self._G[self.idx[a], a] = self.NKm[a] / self.R[a]
+        self._P = np.zeros((n, n))
+        self._P[self.idx[self.free], self.free] = 1.0
+        # dI/dt = A y + U / L with A = [0, −K_b N / L, −R / L] (A/s per unit of the state).
+        A = np.zeros((ns, self._size))
+        A[np.arange(ns), n + self.idx[s]] = -emf[s] / self.L[s]
+        A[np.arange(ns), n2 + np.arange(ns)] = -self.R[s] / self.L[s]
+        self._A = A
+        self._inv_l = 1.0 / self.L[s]
+        self._a_emf = emf[a]
+        self._force = float(self.contact.force)
+        self._eps_v2 = float(self.contact.smoothing_velocity) ** 2
 
     @property
     def size(self) -> int:
         """Length of the state vector."""
-        return 2 * self.nq + self.states.size
+        return self._size
 
-    def currents(self, t: float, qd: np.ndarray, i_state: np.ndarray) -> np.ndarray:
-        """Armature currents of all joints (A; 0 for joints without a drive)."""
-        current = np.zeros(self.nq)
-        current[self.states] = i_state
+    def _inputs(self, t: float) -> tuple[np.ndarray, np.ndarray | None]:
+        """The state-independent terms at t (s).
+
+        Returns:
+            U/L of the current states (A/s) and T_u (N m, model order; None when every joint's
+            current is a state).
+        """
+        hit = self._cache.get(t)
+        if hit is not None:
+            return hit
+        if len(self._cache) >= self.CACHE_SIZE:
+            self._cache.clear()
+        u = self.voltage(t) if self.driven.any() else None
+        i_u = self._inv_l * u[self.states] if self.states.size else np.zeros(0)
+        t_u = None
+        if self.algebraic.size:
+            t_u = self._G.dot(u)
+        if self.free.size:
+            t_c = self._P.dot(self.torque(t))
+            t_u = t_c if t_u is None else t_u + t_c
+        self._cache[t] = (i_u, t_u)
+        return i_u, t_u
+
+    def currents(self, t: Any, qd: np.ndarray, i_state: np.ndarray) -> np.ndarray:
+        """Armature currents of all joints (A; 0 for joints without a drive), in joint order.
+
+        Args:
+            t: Time (s), a scalar or (K,).
+            qd: Joint velocities (nv,) or (K, nv), rad/s, in the model's order.
+            i_state: The current states (n_I,) or (K, n_I), A.
+
+        Returns:
+            (nq,) or (K, nq) currents.
+        """
+        current = np.zeros((*np.shape(qd)[:-1], self.nq))
+        current[..., self.states] = i_state
         if self.algebraic.size:
             k = self.algebraic
-            u = self.voltage(t)[k]
-            current[k] = (u - self.Kb[k] * self.gear[k] * qd[self.idx[k]]) / self.R[k]
+            u = self.voltage(t)[..., k]
+            current[..., k] = (u - self._a_emf * qd[..., self.idx[k]]) / self.R[k]
         return current
 
     def joint_torque(self, t: float, qd: np.ndarray, i_state: np.ndarray) -> np.ndarray:
         """Drive torque T_c at the joints (N m), in joint (column) order."""
         tc = self.NKm * self.currents(t, qd, i_state)
-        if not self.driven.all():
-            free = ~self.driven
-            tc[free] = self.torque(t)[free]
+        if self.free.size:
+            tc[self.free] = self.torque(t)[self.free]
         return tc
+
+    def _contact_velocity(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World linear Jacobian J_lin (3, nv; m/rad) of the tool origin and its velocity v."""
+        J = pin.computeFrameJacobian(self.model, self.data, q, self.fid, LWA)
+        J = motion_matrix(J, self.nq)[:3]
+        return J, J.dot(qd)
 
     def resistive(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Friction plus contact torque (N m), in the model's velocity order."""
-        v = qd[self.idx]
-        tau = np.zeros(self.nq)
-        tau[self.idx] = self.coulomb * np.tanh(v / self.eps) + self.viscous * v
-        if self.contact.force > 0:
-            pin.computeJointJacobians(self.model, self.data, q)
-            pin.updateFramePlacements(self.model, self.data)
-            J = motion_matrix(
-                pin.getFrameJacobian(self.model, self.data, self.fid, LWA), self.model.nv
-            )[:3]
-            vel = J @ qd
-            tau += self.contact.scale(float(vel @ vel)) * (J.T @ vel)
+        tau = self._kc * np.tanh(qd * self._inv_eps) + self._kv * qd
+        if self._force > 0:
+            J, vel = self._contact_velocity(q, qd)
+            tau += self._contact_scale(vel) * vel.dot(J)
         return tau
 
+    def _contact_scale(self, vel: np.ndarray) -> float:
+        """The contact's factor μ f_n / sqrt(|v|² + ε_v²) (N s/m) for the tool velocity v (m/s).
+
+        planner.friction.Contact.scale written out: its backend dispatch would cost more than
+        the rest of the right-hand side.
+        """
+        return self._force / math.sqrt(float(vel.dot(vel)) + self._eps_v2)
+
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
-        """dy/dt."""
-        nq = self.nq
-        q, qd, i_state = y[:nq], y[nq : 2 * nq], y[2 * nq :]
-        tc = np.zeros(nq)
-        tc[self.idx] = self.joint_torque(t, qd, i_state)
-        qdd = pin.aba(self.model, self.data, q, qd, tc - self.resistive(q, qd))
-        k = self.states
-        u = self.voltage(t)[k] if k.size else np.zeros(0)
-        di = (u - self.R[k] * i_state - self.Kb[k] * self.gear[k] * qd[self.idx[k]]) / self.L[k]
-        return np.concatenate([qd, qdd, di])
+        """dy/dt of the state y = [q, q̇, I_k] at time t (s)."""
+        # The integrator calls this some ten thousand times on a few-entry state, where each
+        # numpy call costs more than its arithmetic: the terms are those of resistive() and
+        # _contact_velocity() inlined, in as few array operations as they allow.
+        n, n2 = self.nq, self._n2
+        q = y[:n]
+        qd = y[n:n2]
+        i_u, t_u = self._inputs(t)
+        tau = self._B.dot(y)
+        tau -= self._kc * np.tanh(qd * self._inv_eps)
+        if t_u is not None:
+            tau += t_u
+        if self._force > 0:
+            J = pin.computeFrameJacobian(self.model, self.data, q, self.fid, LWA)
+            J = J.reshape(6, 1)[:3] if n == 1 else J[:3]  # Pinocchio flattens a 6 x 1 result
+            vel = J.dot(qd)
+            tau -= (self._force / math.sqrt(vel.dot(vel) + self._eps_v2)) * vel.dot(J)
+        qdd = pin.aba(self.model, self.data, q, qd, tau)
+        return np.concatenate((qd, qdd, self._A.dot(y) + i_u))
+
+    def resistive_derivatives(
+        self, q: np.ndarray, qd: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Friction plus contact torque τ_r and its partial derivatives.
+
+        With v = J_lin(q) q̇, s = μ f_n / sqrt(|v|² + ε_v²) and g = J_linᵀ v, the contact torque
+        is s g, so ∂(s g)/∂q̇ = s J_linᵀ J_lin − (s / (|v|² + ε_v²)) g gᵀ and
+        ∂(s g)/∂q = s (H + J_linᵀ ∂v/∂q) − (s / (|v|² + ε_v²)) g (vᵀ ∂v/∂q), where
+        H_jk = v · ∂J_lin[:, j]/∂q_k.
+
+        Both g and |v|² are the same in any frame, so they are taken in the tool's LOCAL
+        frame, where Pinocchio's derivative of the frame velocity with respect to q is the
+        plain partial derivative. (Its LOCAL_WORLD_ALIGNED one is not: Pinocchio 4.1 returns
+        the WORLD one for it, the derivative of the velocity of the point at the world
+        origin.) Since that velocity is linear in q̇, its derivative evaluated at q̇ = e_j is
+        ∂J_local[:, j]/∂q: one probe per joint gives H and ∂v/∂q = Σ_j q̇_j ∂J_local[:, j]/∂q.
+        The Jacobian is evaluated rarely, so the nv probes cost little.
+
+        Returns:
+            τ_r (nv,) in N m, ∂τ_r/∂q (nv, nv) in N m/rad and ∂τ_r/∂q̇ (nv, nv) in
+            N m s/rad, all in the model's velocity order (τ_r as :meth:`resistive`).
+        """
+        n = self.nq
+        th = np.tanh(qd * self._inv_eps)
+        tau = self._kc * th + self._kv * qd
+        d_qd = np.diag(self._kc * self._inv_eps * (1.0 - th * th) + self._kv)
+        d_q = np.zeros((n, n))
+        if self._force > 0:
+            model, kdata = self.model, self.kdata
+            zero = np.zeros(n)
+            dJ = np.empty((n, 3, n))  # dJ[j] = ∂J_local[:, j]/∂q (linear rows), m/rad²
+            for j in range(n):
+                e = np.zeros(n)
+                e[j] = 1.0
+                pin.computeForwardKinematicsDerivatives(model, kdata, q, e, zero)
+                dv_dq, dv_dqd = pin.getFrameVelocityDerivatives(model, kdata, self.fid, LOCAL)
+                dJ[j] = motion_matrix(dv_dq, n)[:3]
+            J = motion_matrix(dv_dqd, n)[:3].copy()  # J_local's linear rows, m/rad
+            vel = J.dot(qd)
+            w = float(vel.dot(vel)) + self._eps_v2
+            s = self._force / math.sqrt(w)
+            g = vel.dot(J)
+            dvel_dq = np.tensordot(qd, dJ, axes=1)  # (3, nv)
+            H = dJ.transpose(0, 2, 1).dot(vel)  # (nv, nv)
+            tau += s * g
+            d_qd += s * J.T.dot(J) - (s / w) * np.outer(g, g)
+            d_q += s * (H + J.T.dot(dvel_dq)) - (s / w) * np.outer(g, vel.dot(dvel_dq))
+        return tau, d_q, d_qd
+
+    def jac(self, t: float, y: np.ndarray) -> np.ndarray:
+        """Exact ∂(dy/dt)/∂y at time t (s), (size, size).
+
+        Pinocchio's ABA derivatives give ∂q̈/∂q and ∂q̈/∂q̇ at fixed torque and ∂q̈/∂τ = M⁻¹;
+        the chain rule adds M⁻¹ ∂τ/∂y, with ∂τ/∂y = B_d (the drives) minus the friction's and
+        the contact's derivatives. The circuits' rows are the constant A.
+        """
+        n, n2 = self.nq, self._n2
+        q, qd = y[:n], y[n:n2]
+        _, t_u = self._inputs(t)
+        tau_r, dr_dq, dr_dqd = self.resistive_derivatives(q, qd)
+        tau = self._B_drive.dot(y) - tau_r
+        if t_u is not None:
+            tau += t_u
+        ddq_dq, ddq_dqd, minv = pin.computeABADerivatives(self.model, self.data, q, qd, tau)
+        # Pinocchio may fill only the upper triangle of M⁻¹ (and returns a view of data):
+        # rebuild the symmetric matrix from it, which also copies it.
+        minv = np.triu(minv)
+        minv += np.triu(minv, 1).T
+        dtau = self._B_drive.copy()
+        dtau[:, :n] -= dr_dq
+        dtau[:, n:n2] -= dr_dqd
+        out = np.zeros((self._size, self._size))
+        out[:n, n:n2] = np.eye(n)
+        out[n:n2] = minv.dot(dtau)
+        out[n:n2, :n] += ddq_dq
+        out[n:n2, n:n2] += ddq_dqd
+        out[n2:] = self._A
+        return out
 
 
 def _breaks(plan: Any) -> np.ndarray:
@@ -233,7 +501,9 @@ MAX_SIGNAL_SAMPLES = 200_000
 MAX_OUTPUT_SAMPLES = 20_001
 
 
-def _sample_times(plan: Any, rate: float, min_samples: int, refine: int) -> list[np.ndarray]:
+def _sample_times(
+    plan: Any, rate: float, min_samples: int, refine: int
+) -> tuple[list[np.ndarray], Any, np.ndarray | None]:
     """Sample times of the planned signals, one array per interval between the timing's knots.
 
     Uniform at ``rate`` (at least ``min_samples`` in all), then subdivided wherever a joint with
@@ -241,6 +511,12 @@ def _sample_times(plan: Any, rate: float, min_samples: int, refine: int) -> list
     there tanh(q̇/ε) turns within ~ε/|q̈| (milliseconds in a fast plan), and with it the
     voltage's R I term. Each such step is cut into up to ``refine`` equal parts so that q̇/ε
     changes by about 0.1 per part.
+
+    Returns:
+        The sample times (s) per interval; the plan sampled at the uniform times if that was
+        needed to refine them (a planner.result.Trajectory without kinematics), else None;
+        and with it a mask over the concatenated times marking the uniform ones (else None),
+        so that only the added times need sampling again.
     """
     robot = plan.robot
     eps = np.array([j.friction.smoothing_velocity for j in robot.joints])
@@ -253,9 +529,10 @@ def _sample_times(plan: Any, rate: float, min_samples: int, refine: int) -> list
         for a, b in itertools.pairwise(breaks)
     ]
     if not coulomb.any() or refine <= 1:
-        return pieces
-    qd = plan.sample_at(np.concatenate(pieces), kinematics=False).qd[:, coulomb] / eps[coulomb]
-    out, start = [], 0
+        return pieces, None, None
+    uniform = plan.sample_at(np.concatenate(pieces), kinematics=False)
+    qd = uniform.qd[:, coulomb] / eps[coulomb]
+    out, kept, start = [], [], 0
     for ts in pieces:
         v = qd[start : start + ts.size]
         start += ts.size
@@ -265,12 +542,17 @@ def _sample_times(plan: Any, rate: float, min_samples: int, refine: int) -> list
         parts = np.where(turning, np.clip(steps, 1, refine), 1).astype(int)
         if parts.max() == 1:
             out.append(ts)
+            kept.append(np.ones(ts.size, dtype=bool))
             continue
         sub = [ts[:1]]
         for k in range(parts.size):
+            # linspace ends exactly on ts[k + 1], so the uniform times stay in the set.
             sub.append(np.linspace(ts[k], ts[k + 1], parts[k] + 1)[1:])
         out.append(np.concatenate(sub))
-    return out
+        mask = np.zeros(out[-1].size, dtype=bool)
+        mask[np.concatenate([[0], np.cumsum(parts)])] = True
+        kept.append(mask)
+    return out, uniform, np.concatenate(kept)
 
 
 def _plan_signals(
@@ -287,9 +569,20 @@ def _plan_signals(
         and the number of samples.
     """
     t0 = time.perf_counter()
-    pieces = _sample_times(plan, rate, min_samples, refine)
-    tr = plan.sample_at(np.concatenate(pieces), kinematics=False)
-    volt, torque = np.nan_to_num(tr.voltage), tr.torque
+    pieces, uniform, kept = _sample_times(plan, rate, min_samples, refine)
+    times = np.concatenate(pieces)
+    if uniform is None:
+        tr = plan.sample_at(times, kinematics=False)
+        volt, torque = tr.voltage, tr.torque
+    else:
+        # The uniform times were sampled to find where to refine: sample only the others.
+        volt = np.empty((times.size, plan.robot.nq))
+        torque = np.empty_like(volt)
+        volt[kept], torque[kept] = uniform.voltage, uniform.torque
+        if not kept.all():
+            tr = plan.sample_at(times[~kept], kinematics=False)
+            volt[~kept], torque[~kept] = tr.voltage, tr.torque
+    volt = np.nan_to_num(volt)
     c_u, c_t, x = [], [], [pieces[0][:1]]
     start = 0
     for ts in pieces:
@@ -299,8 +592,8 @@ def _plan_signals(
         c_t.append(CubicSpline(ts, torque[sl], axis=0).c)
         x.append(ts[1:])
     x = np.concatenate(x)
-    u = PPoly(np.concatenate(c_u, axis=1), x)
-    tau = PPoly(np.concatenate(c_t, axis=1), x)
+    u = PiecewiseCubic(np.concatenate(c_u, axis=1), x)
+    tau = PiecewiseCubic(np.concatenate(c_t, axis=1), x)
     return u, tau, time.perf_counter() - t0, start
 
 
@@ -350,8 +643,9 @@ def simulate(
             arm.rhs,
             (0.0, plan.t_f),
             y0,
-            method=method,
+            method=LapackRadau if method == "Radau" else method,
             t_eval=t_out,
+            jac=arm.jac,
             rtol=rtol,
             atol=atol,
         )
@@ -365,7 +659,7 @@ def simulate(
         )
     y = sol.y.T
     q, qd, i_state = y[:, :nq], y[:, nq : 2 * nq], y[:, 2 * nq :]
-    current = np.array([arm.currents(t, qd[k], i_state[k]) for k, t in enumerate(sol.t)])
+    current = arm.currents(sol.t, qd, i_state)
     current[:, ~arm.driven] = np.nan
     ref = plan.sample_at(sol.t)
     tool = np.array([robot.tool_position(qk) for qk in q])

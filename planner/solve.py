@@ -31,14 +31,6 @@ METHODS = ["bspline", "paper"]
 Progress = Callable[[str, dict[str, Any]], None]
 #: IPOPT statuses that mean a (locally) optimal point was found.
 SUCCESS = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
-#: IPOPT options to restart from a (mapped) primal-dual solution close to the optimum.
-WARM_START = {
-    "warm_start_init_point": "yes",
-    "mu_init": 1e-6,
-    "warm_start_bound_push": 1e-9,
-    "warm_start_slack_bound_push": 1e-9,
-    "warm_start_mult_bound_push": 1e-9,
-}
 
 
 @dataclass
@@ -51,12 +43,9 @@ class PlanOptions:
         control_points: Initial B-spline control points.
         max_control_points: Refinement stops before exceeding this.
         degree: B-spline degree (>= 5).
-        samples_per_span: Constraint samples per B-spline knot span (4: measured on the
-            SCARA, UR5 and Panda, the same t_f to 2e-5 as 8 in half the time; the dense
-            check adds samples where the limits peak between them).
+        samples_per_span: Constraint samples per B-spline knot span (the dense check adds
+            samples where the limits peak between them).
         refine_tolerance: Refinement stops when t_f improves by less than this (relative).
-        refine_fraction: Share of knot spans split per refinement round (those where the
-            timing bends most sharply).
         check_factor: The dense check uses this many times more samples than the problem.
         feasibility_tolerance: Largest relative limit excess accepted on the dense grid.
         max_check_rounds: Rounds of adding samples where the dense check fails.
@@ -66,7 +55,8 @@ class PlanOptions:
         seed: Seed of the paper method's normal initial coefficients.
         ipopt: Extra IPOPT options.
         verify: Run the independent verification (planner.verify).
-        lower_bound: Compute the TOPP-RA lower bound (planner.bound).
+        lower_bound: Report the lower bound (planner.bound) with the plan. The B-spline
+            method computes it in any case: its TOPP-RA profile guides the refinement.
         simulate: Simulate the arm and motors driven open-loop by the planned voltages
             (planner.simulate) and report how far the motion strays from the plan.
     """
@@ -78,7 +68,6 @@ class PlanOptions:
     degree: int = 5
     samples_per_span: int = 4
     refine_tolerance: float = 1e-3
-    refine_fraction: float = 1.0
     check_factor: int = 10
     feasibility_tolerance: float = 1e-6
     max_check_rounds: int = 10
@@ -191,23 +180,71 @@ def bspline_samples(timing: BSplineTiming, per_span: int, extra: np.ndarray | No
     return np.unique(np.clip(tau, 0.0, 1.0))
 
 
+def _limits_at(problem: Problem, x: np.ndarray, t_f: float, tau: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised pointwise limits (limits, K) and RMS integrands (rms, K) at τ."""
+    d = problem.timing.derivatives(x, tau)
+    g = np.clip(np.asarray(d[0], dtype=float).ravel(), 0.0, problem.timing.gamma_end)
+    F = problem.functions["limits_at_sample"].map(tau.size)
+    lim, sq = F(g, *[np.asarray(d[r], dtype=float).ravel() for r in (1, 2, 3)], t_f)
+    return np.array(lim).reshape(len(problem.limits), tau.size), np.array(sq)
+
+
+#: Grid maxima within this (relative) of their bound are located in continuous time.
+PEAK_BAND = 1e-3
+#: Golden-section steps per located peak (the bracket shrinks by 0.618 each).
+PEAK_STEPS = 40
+
+
+def locate_peaks(
+    problem: Problem, x: np.ndarray, t_f: float, tau: np.ndarray, lim: np.ndarray
+) -> np.ndarray:
+    """τ of the true maxima of |limit| near each grid maximum close to (or over) its bound.
+
+    Between grid points each limit is a smooth function of τ; a grid maximum brackets a true
+    one in [τ_{k−1}, τ_{k+1}], found by golden section (all brackets at once).
+
+    Returns:
+        The located τ (unsorted, may be empty).
+    """
+    a = np.abs(lim)
+    inner = (a[:, 1:-1] >= a[:, :-2]) & (a[:, 1:-1] >= a[:, 2:]) & (a[:, 1:-1] > 1 - PEAK_BAND)
+    rows, cols = np.nonzero(inner)
+    if rows.size == 0:
+        return np.zeros(0)
+    lo, hi = tau[cols].copy(), tau[cols + 2].copy()
+    r = (np.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(PEAK_STEPS):
+        m1, m2 = hi - r * (hi - lo), lo + r * (hi - lo)
+        both = np.concatenate([m1, m2])
+        vals, _ = _limits_at(problem, x, t_f, both)
+        f1 = np.abs(vals[rows, np.arange(rows.size)])
+        f2 = np.abs(vals[rows, rows.size + np.arange(rows.size)])
+        left = f1 >= f2
+        hi = np.where(left, m2, hi)
+        lo = np.where(left, lo, m1)
+    return 0.5 * (lo + hi)
+
+
 def dense_check(
     problem: Problem, x: np.ndarray, t_f: float, factor: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Evaluate every limit on a grid `factor` times denser than the problem's samples.
+    """Every limit on a grid `factor` times denser than the problem's samples, plus its peaks.
+
+    The grid's maxima near their bounds are located in continuous time (locate_peaks) and
+    their τ added to the grid, so a limit exceeded only between grid points is seen.
 
     Returns:
         (τ grid, normalised pointwise values (limits, K), RMS ratios (rms,)).
     """
     tau = np.linspace(0.0, 1.0, factor * (problem.tau.size - 1) + 1)
     tau = np.unique(np.concatenate([tau, problem.tau]))
-    d = problem.timing.derivatives(x, tau)
-    g = np.clip(np.asarray(d[0], dtype=float).ravel(), 0.0, problem.timing.gamma_end)
-    F = problem.functions["limits_at_sample"].map(tau.size)
-    lim, sq = F(g, *[np.asarray(d[r], dtype=float).ravel() for r in (1, 2, 3)], t_f)
-    lim = np.array(lim)
-    sq = np.array(sq)
+    lim, sq = _limits_at(problem, x, t_f, tau)
     rms = sq @ quadrature_weights(tau) if sq.size else np.zeros(0)
+    peaks = locate_peaks(problem, x, t_f, tau, lim)
+    if peaks.size:
+        tau = np.unique(np.concatenate([tau, peaks]))
+        lim, _ = _limits_at(problem, x, t_f, tau)
     return tau, lim, rms
 
 
@@ -274,17 +311,14 @@ def _solve(
     opts: PlanOptions,
     progress: Progress | None,
     backoff: float = 0.0,
-    warm: _Solved | None = None,
+    ipopt: dict[str, Any] | None = None,
 ) -> _Solved:
     """Build and solve one problem; raise SolverError if IPOPT does not converge.
 
-    With ``warm`` (a solution of the same family on other samples), IPOPT starts from its
-    primal and dual solution, mapped sample by sample, close to the barrier's end.
+    ``ipopt`` options go under the user's (PlanOptions.ipopt wins).
     """
     report = None if progress is None else (lambda info: progress("solve", info))
-    ipopt = dict(opts.ipopt)
-    if warm is not None:
-        ipopt.update(WARM_START)
+    ipopt = {**(ipopt or {}), **opts.ipopt}
     bad_keys = [k for k in ipopt if not isinstance(k, str)]
     if bad_keys:
         raise ConfigError(
@@ -296,7 +330,8 @@ def _solve(
     t_f_bounds = (1e-3, max(1e4, 100.0 * float(t_f0)))
     try:
         problem = build_problem(
-            dyn, timing, tau, ipopt=ipopt, t_f_bounds=t_f_bounds, report=report, backoff=backoff
+            dyn, timing, tau, ipopt=ipopt, t_f_bounds=t_f_bounds, report=report, backoff=backoff,
+            t_ref=float(t_f0),
         )
     except RuntimeError as exc:
         text = str(exc)
@@ -313,9 +348,6 @@ def _solve(
             "value against IPOPT's option list (https://coin-or.github.io/Ipopt/OPTIONS.html)"
         ) from exc
     args: dict[str, Any] = {"x0": problem.initial_point(x0, t_f0)}
-    if warm is not None:
-        args["lam_g0"] = _remap(warm.problem.row_keys(), warm.lam_g, problem.row_keys())
-        args["lam_x0"] = _remap(warm.problem.variable_keys(), warm.lam_x, problem.variable_keys())
     start = time.perf_counter()
     try:
         sol = problem.solver(
@@ -348,12 +380,6 @@ def _solve(
     return _Solved(x, t_f, status, int(stats.get("iter_count", 0)), problem.build_time_s,
                    solve_time, problem, np.array(sol["lam_g"]).ravel(),
                    np.array(sol["lam_x"]).ravel())
-
-
-def _remap(old_keys: list[Any], values: np.ndarray, new_keys: list[Any]) -> np.ndarray:
-    """Carry values over to a re-sampled problem by key (zero where new)."""
-    lookup = dict(zip(old_keys, values, strict=True))
-    return np.array([lookup.get(k, 0.0) for k in new_keys])
 
 
 def initial_time(
@@ -397,7 +423,8 @@ def _check_and_fix(
 ) -> tuple[_Solved, list[LimitResult], dict[str, float]]:
     """Dense-grid check; add samples where limits are exceeded and re-solve until clean.
 
-    New samples go to each local maximum of the excess. Once the excess is small (the
+    New samples go to each local maximum of the excess (``make_tau(all new samples)``).
+    Once the excess is small (the
     overshoot between samples of a smooth profile), the sampled limits are also tightened by
     twice the excess seen, which costs a relative 1e-5 or so of t_f and ends the chase of
     ever smaller peaks between samples.
@@ -432,7 +459,7 @@ def _check_and_fix(
         log.info("dense check: excess %.3g; adding %d samples, backoff %.2g", worst, new.size,
                  backoff)
         solved = _solve(dyn, problem.timing, make_tau(extra), solved.x, solved.t_f, opts, progress,
-                        backoff)
+                        backoff, ipopt=WARM_IPOPT)
         totals["iterations"] += solved.iterations
         totals["build"] += solved.build_time_s
         totals["solve"] += solved.solve_time_s
@@ -445,43 +472,167 @@ def _check_and_fix(
     )
 
 
-def _plan_bspline(dyn: PathDynamics, opts: PlanOptions, progress: Progress | None) -> dict:
+#: IPOPT options of a re-solve started from a nearby optimum (see REFINE_IPOPT).
+WARM_IPOPT = {"bound_push": 1e-8, "bound_frac": 1e-8}
+#: IPOPT options of the refinement's warm-started solves: the start is the previous optimum
+#: (feasible, on its active bounds), which IPOPT's default bound push would move by 1 % of
+#: each variable's range; and an iteration cap, since a round that stalls is dropped anyway.
+REFINE_IPOPT = {"bound_push": 1e-8, "bound_frac": 1e-8, "max_iter": 300}
+#: Share of the plan's time lost against the bound's profile whose spans are split per round.
+LOSS_SHARE = 0.5
+#: Pointwise limit kinds the bound's TOPP-RA profile does not model.
+UNSEEN_BY_PROFILE = {"jerk", "current_rate"}
+#: A limit counts as active on the dense grid within this (relative) of its bound.
+ACTIVE_BAND = 1e-3
+
+
+def refinement_knots(
+    timing: BSplineTiming, solved: _Solved, profile: Any | None, check_factor: int
+) -> np.ndarray:
+    """New interior knots: the midpoints of the spans where resolution pays.
+
+    One of two indicators chooses the spans. (1) Where the plan loses time against the lower
+    bound's TOPP-RA profile: per span, t_f Δτ minus the profile's time over the same γ
+    interval; the largest losses that make up LOSS_SHARE of the total are split. (2) When a
+    limit the profile does not model (UNSEEN_BY_PROFILE) is active, or there is no profile:
+    where the set of active limits changes on the dense grid (a switch of the time-optimal
+    profile, where a smooth timing loses time in proportion to the local knot spacing).
+
+    Args:
+        timing: The current family.
+        solved: Its solution.
+        profile: The bound (planner.bound.BoundResult) or None.
+        check_factor: Density of the grid used for (2), relative to the samples.
+
+    Returns:
+        Sorted new knots (possibly empty).
+    """
+    br = timing.breakpoints()
+    tau, lim, _ = dense_check(solved.problem, solved.x, solved.t_f, check_factor)
+    act = np.abs(lim) > 1.0 - ACTIVE_BAND
+    unseen = np.array([L.kind in UNSEEN_BY_PROFILE for L in solved.problem.limits])
+    if profile is not None and not act[unseen].any():
+        g = np.clip(np.ravel(timing.derivatives(solved.x, br)[0]), 0.0, timing.gamma_end)
+        loss = solved.t_f * np.diff(br) - np.diff(np.interp(g, profile.gamma, profile.t))
+        order = np.argsort(loss)[::-1]
+        cum = np.cumsum(np.maximum(loss[order], 0.0))
+        if cum[-1] <= 0:
+            return np.zeros(0)
+        idx = np.sort(order[: int(np.searchsorted(cum, LOSS_SHARE * cum[-1])) + 1])
+    else:
+        # The profile models second-order limits only; once a jerk or current-rate limit is
+        # active the switches move away from the profile's (and the loss against it points
+        # everywhere), but they show in the plan's own activity.
+        # Each change goes to the span on its side with fewer active limits: the one where
+        # the plan leaves a limit to ramp towards the next (the loss is there).
+        k = np.flatnonzero(np.any(act[:, 1:] != act[:, :-1], axis=0))
+        count = act.sum(axis=0)
+        side = np.where(count[k] <= count[k + 1], k, k + 1)
+        idx = np.unique(np.clip(np.searchsorted(br, tau[side], side="right") - 1, 0,
+                                br.size - 2))
+    return 0.5 * (br[idx] + br[idx + 1]) if idx.size else np.zeros(0)
+
+
+def _with_knots(timing: BSplineTiming, new: np.ndarray) -> BSplineTiming:
+    """The family with these interior knots inserted."""
+    k = timing.degree
+    inner = np.unique(np.concatenate([timing.breakpoints(), new]))
+    knots = np.concatenate([np.zeros(k), inner, np.ones(k)])
+    return BSplineTiming(timing.gamma_end, knots.size - k - 1, k, knots)
+
+
+def _refine(
+    dyn: PathDynamics, opts: PlanOptions, progress: Progress | None, profile: Any | None,
+    warnings: list[str],
+) -> tuple[list[_Solved], list[dict[str, Any]], dict[str, float]]:
+    """Solve, split the spans where resolution pays, re-solve warm; every solution kept.
+
+    Stops when t_f improves by less than refine_tolerance, the next family would exceed
+    max_control_points, or a round fails (its failure is added to ``warnings``; the rounds
+    before it stand).
+
+    Returns:
+        The solutions (in order), the history rows, and totals (iterations, build, solve).
+    """
     timing = BSplineTiming(dyn.gamma_end, opts.control_points, opts.degree)
     x = timing.initial_guess()
     t_f = initial_time(dyn, timing, x, opts)
+    solutions: list[_Solved] = []
     history: list[dict[str, Any]] = []
-    total_iter, build, solve_t = 0, 0.0, 0.0
-    best = None
+    totals = {"iterations": 0, "build": 0.0, "solve": 0.0}
+    ipopt: dict[str, Any] = {}
     while True:
         tau = bspline_samples(timing, opts.samples_per_span, None)
-        solved = _solve(dyn, timing, tau, x, t_f, opts, progress)
-        total_iter += solved.iterations
-        build += solved.build_time_s
-        solve_t += solved.solve_time_s
+        try:
+            solved = _solve(dyn, timing, tau, x, t_f, opts, progress, ipopt=ipopt)
+        except SolverError as exc:
+            if not solutions:
+                raise
+            warnings.append(f"refinement to {timing.n_ctrl} control points failed "
+                            f"({exc.status}); kept the plan of {len(solutions)} rounds")
+            log.warning("%s", warnings[-1])
+            break
+        solutions.append(solved)
+        totals["iterations"] += solved.iterations
+        totals["build"] += solved.build_time_s
+        totals["solve"] += solved.solve_time_s
         history.append({"control_points": timing.n_ctrl, "samples": tau.size, "t_f": solved.t_f,
                         "iterations": solved.iterations, "status": solved.status,
                         "solve_time_s": solved.solve_time_s})
         if progress:
             progress("refine", {"round": len(history), "control_points": timing.n_ctrl,
                                 "t_f": solved.t_f, "iterations": solved.iterations})
-        improved = best is None or (best.t_f - solved.t_f) / best.t_f >= opts.refine_tolerance
-        if best is None or solved.t_f < best.t_f:
-            best = solved
-        finer = timing.refined(solved.x, opts.refine_fraction)
-        if not improved or finer.n_ctrl > opts.max_control_points:
+        best = min(s.t_f for s in solutions[:-1]) if len(solutions) > 1 else np.inf
+        if (best - solved.t_f) / solved.t_f < opts.refine_tolerance:
             break
-        x = timing.transfer(solved.x, finer)
-        t_f = solved.t_f
+        new = refinement_knots(timing, solved, profile, opts.check_factor)
+        if new.size == 0 or timing.n_ctrl + new.size > opts.max_control_points:
+            break
+        finer = _with_knots(timing, new)
+        x, t_f = timing.transfer(solved.x, finer), solved.t_f
         timing = finer
-    best_timing = best.problem.timing
+        ipopt = dict(REFINE_IPOPT)
+    return solutions, history, totals
 
-    def make_tau(extra: np.ndarray | None) -> np.ndarray:
-        return bspline_samples(best_timing, opts.samples_per_span, extra)
 
-    final, limits, more = _check_and_fix(dyn, best, opts, progress, make_tau)
-    return {"solved": final, "limits": limits, "history": history,
-            "iterations": total_iter + more["iterations"], "build": build + more["build"],
-            "solve": solve_t + more["solve"]}
+def _plan_bspline(
+    dyn: PathDynamics, opts: PlanOptions, progress: Progress | None, profile: Any | None,
+    warnings: list[str], accept: Callable[[dict], Plan | SolverError],
+) -> Plan:
+    """Refine, then check and verify the fastest solution; a slower one if that fails.
+
+    Every refinement round's solution is a candidate, so a later round that fails its
+    dense check or the independent verification never discards a plan that passes.
+
+    Raises:
+        SolverError: If no candidate passes (the fastest one's failure).
+    """
+    solutions, history, totals = _refine(dyn, opts, progress, profile, warnings)
+    candidates = sorted(solutions, key=lambda s: s.t_f)
+    first_error: SolverError | None = None
+    for i, best in enumerate(candidates):
+        best_timing = best.problem.timing
+
+        def make_tau(extra: np.ndarray | None, base: np.ndarray = best.problem.tau) -> np.ndarray:
+            return np.unique(np.concatenate([base, extra if extra is not None else []]))
+
+        try:
+            final, limits, more = _check_and_fix(dyn, best, opts, progress, make_tau)
+        except SolverError as exc:
+            result: Plan | SolverError = exc
+        else:
+            result = accept({"solved": final, "limits": limits, "history": history,
+                             "iterations": totals["iterations"] + more["iterations"],
+                             "build": totals["build"] + more["build"],
+                             "solve": totals["solve"] + more["solve"]})
+        if isinstance(result, Plan):
+            return result
+        first_error = first_error or result
+        if i < len(candidates) - 1:
+            warnings.append(f"the plan of {best_timing.n_ctrl} control points failed "
+                            f"({result.status}); kept a slower one")
+            log.warning("%s", warnings[-1])
+    raise first_error
 
 
 #: The paper method's first stage: m = 50 intervals from the random start, then the user's m.
@@ -574,8 +725,55 @@ def plan(
     path = path or default_path(robot)
     dyn = dynamics or prepare(robot, path, opts, progress)
     check_feasible_at_rest(dyn)
-    run = _plan_bspline if opts.method == "bspline" else _plan_paper
-    out = run(dyn, opts, progress)
+    warnings: list[str] = []
+    # The bound comes first: its TOPP-RA profile tells the B-spline refinement where the
+    # plan loses time. A failing bound never stops the plan (it is reported with it).
+    bound, bound_error = None, None
+    if opts.lower_bound or opts.method == "bspline":
+        from planner.bound import lower_bound
+
+        try:
+            bound = lower_bound(dyn)
+        except PlannerError as exc:
+            bound_error = str(exc)
+            log.warning("lower bound not available: %s", exc)
+        else:
+            if progress:
+                progress("bound", {"t_f": bound.t_f})
+    accept = lambda out: _verified_plan(robot, path, dyn, opts, progress, out)  # noqa: E731
+    if opts.method == "bspline":
+        result = _plan_bspline(dyn, opts, progress, bound, warnings, accept)
+    else:
+        result = accept(_plan_paper(dyn, opts, progress))
+        if isinstance(result, SolverError):
+            raise result
+    result.warnings = warnings
+    if opts.lower_bound:
+        if bound is not None:
+            result.lower_bound = bound.t_f
+            result.extras["bound"] = bound
+        else:
+            result.extras["bound_error"] = bound_error
+    if opts.simulate:
+        from planner.simulate import simulate
+
+        try:
+            result.extras["simulation"] = simulate(result)
+        except PlannerError as exc:
+            result.extras["simulation_error"] = str(exc)
+            log.warning("simulation not available: %s", exc)
+        else:
+            if progress:
+                progress("simulate", {"max_joint_deviation":
+                                      result.extras["simulation"].max_joint_deviation})
+    return result
+
+
+def _verified_plan(
+    robot: Robot, path: Path, dyn: PathDynamics, opts: PlanOptions,
+    progress: Progress | None, out: dict,
+) -> Plan | SolverError:
+    """The Plan of a checked solution, verified independently (or the verification's error)."""
     solved: _Solved = out["solved"]
     result = Plan(
         method=opts.method,
@@ -602,42 +800,11 @@ def plan(
         if progress:
             progress("verify", {"ok": result.verification.ok})
         if not result.verification.ok:
-            raise SolverError(
+            return SolverError(
                 f"plan fails the independent verification: {result.verification.summary()}",
                 status="verification failed",
             )
-    # The plan is verified by now: a failing certificate or simulation is reported with it
-    # (extras, the log, the CLI summary and report.json), not allowed to discard it.
-    if opts.lower_bound:
-        try:
-            _attach_bound(result, progress)
-        except PlannerError as exc:
-            result.extras["bound_error"] = str(exc)
-            log.warning("lower bound not available: %s", exc)
-    if opts.simulate:
-        from planner.simulate import simulate
-
-        try:
-            result.extras["simulation"] = simulate(result)
-        except PlannerError as exc:
-            result.extras["simulation_error"] = str(exc)
-            log.warning("simulation not available: %s", exc)
-        else:
-            if progress:
-                progress("simulate", {"max_joint_deviation":
-                                      result.extras["simulation"].max_joint_deviation})
     return result
-
-
-def _attach_bound(result: Plan, progress: Progress | None) -> None:
-    """Attach the TOPP-RA lower bound (planner.bound)."""
-    from planner.bound import lower_bound
-
-    bound = lower_bound(result.dynamics)
-    result.lower_bound = bound.t_f
-    result.extras["bound"] = bound
-    if progress:
-        progress("bound", {"t_f": bound.t_f, "gap": result.gap})
 
 
 __all__ = ["METHODS", "PlanOptions", "check_feasible_at_rest", "plan", "prepare"]

@@ -33,11 +33,51 @@ def _sparse_dm(a: np.ndarray) -> ca.DM:
     return ca.DM(ca.Sparsity(sp.shape[0], sp.shape[1], sp.indptr, sp.indices), sp.data)
 
 
+@dataclass(frozen=True)
+class LinearConstraint:
+    """Rows ``matrix @ x + offset >= 0`` that a family imposes on its parameters x.
+
+    Attributes:
+        name: Label of the rows (reported when one is violated).
+        matrix: (rows, n_params).
+        offset: (rows,), in the unit of γ.
+    """
+
+    name: str
+    matrix: np.ndarray
+    offset: np.ndarray
+
+
 class Timing:
-    """A family γ(τ; x) with its derivative maps, x the free parameters."""
+    """A family γ(τ; x) with its derivative maps, x the free parameters (unit of γ).
+
+    Every family is affine in x: γ^(r)(τ) = A_r(τ) x + a_r(τ).
+    """
 
     name: str = ""
     gamma_end: float = 0.0
+    #: Whether the optimiser scales this family's unknowns (planner.problem.Scales).
+    scaled: bool = True
+
+    def parameter_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds of x (unit of γ; ±inf where free)."""
+        return np.full(self.n_params, -np.inf), np.full(self.n_params, np.inf)
+
+    def constraints(self) -> list[LinearConstraint]:
+        """The family's own linear conditions on x (none by default)."""
+        return []
+
+    def derivative_reach(self, tau: np.ndarray) -> np.ndarray:
+        """Per unit γ_f, the natural size of γ, γ_τ, γ_ττ, γ_τττ at τ, shape (4, len(τ)).
+
+        Used to scale the optimiser's unknowns (families with ``scaled``); any positive size
+        of the right order will do.
+        """
+        raise NotImplementedError
+
+    def breakpoints(self) -> np.ndarray:
+        """τ in [0, 1] where the family's highest derivative may jump (0 and 1 included)."""
+        return np.array([0.0, 1.0])
 
     @property
     def n_params(self) -> int:
@@ -155,6 +195,23 @@ class BSplineTiming(Timing):
         offset = self.full(np.zeros(n))
         return np.diff(full, axis=0), np.diff(offset)
 
+    def parameter_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Control points in [0, γ_f]: γ(τ) stays in [0, γ_f] (convex hull) at every iterate."""
+        return np.zeros(self.n_params), np.full(self.n_params, self.gamma_end)
+
+    def constraints(self) -> list[LinearConstraint]:
+        """Monotone control points (γ̇ >= 0 everywhere)."""
+        D, b = self.monotonicity()
+        return [LinearConstraint("monotone control points", D, b)]
+
+    def derivative_reach(self, tau: np.ndarray) -> np.ndarray:
+        """The 1-norm of each basis row: the largest |γ^(r)| for control points in [0, 1]."""
+        return np.vstack([np.abs(self.basis(tau, r)).sum(axis=1) for r in range(4)])
+
+    def breakpoints(self) -> np.ndarray:
+        """The distinct knots."""
+        return np.unique(self.knots)
+
     def initial_guess(self) -> np.ndarray:
         """A smooth monotone start: the control points of a degree-7 smoothstep, least squares."""
         tau = np.linspace(0.0, 1.0, 20 * self.n_ctrl)
@@ -170,43 +227,21 @@ class BSplineTiming(Timing):
         x, *_ = np.linalg.lstsq(B[:, free], rhs, rcond=None)
         return np.maximum.accumulate(np.clip(x, 0.0, self.gamma_end))
 
-    def refined(self, x: np.ndarray | None = None, fraction: float = 1.0) -> BSplineTiming:
-        """A family with knots inserted (it contains this one exactly).
-
-        Args:
-            x: Current free control points; with ``fraction`` < 1 they select the spans.
-            fraction: Share of spans to split. Spans are ranked by the jump of the highest
-                derivative γ^(degree) (piecewise constant) at their ends: large jumps mark
-                where the optimum bends sharply (switches between active limits), which a
-                smooth spline resolves only with short spans there.
-
-        Returns:
-            The refined family.
-        """
-        inner = np.unique(self.knots)
-        mids = 0.5 * (inner[:-1] + inner[1:])
-        if x is not None and fraction < 1.0:
-            top = BSpline(self.knots, self.full(x), self.degree).derivative(self.degree)
-            level = top(mids)  # one value per span
-            jumps = np.abs(np.diff(level))
-            score = np.zeros(mids.size)
-            score[:-1] += jumps
-            score[1:] += jumps
-            score /= np.maximum(np.diff(inner), 1e-12) ** 0  # spans of any length compete
-            keep = max(1, int(np.ceil(fraction * mids.size)))
-            mids = np.sort(mids[np.argsort(score)[::-1][:keep]])
-        k = self.degree
-        new_inner = np.sort(np.concatenate([inner, mids]))
-        knots = np.concatenate([np.zeros(k), new_inner, np.ones(k)])
-        return BSplineTiming(self.gamma_end, knots.size - k - 1, k, knots)
+    def span_points(self, per_span: int) -> np.ndarray:
+        """``per_span`` points inside every knot span, and both ends (sorted τ)."""
+        br = self.breakpoints()
+        inner = (np.arange(per_span) + 0.5) / per_span
+        pts = (br[:-1, None] + np.diff(br)[:, None] * inner[None, :]).ravel()
+        return np.concatenate([[0.0], pts, [1.0]])
 
     def transfer(self, x: np.ndarray, finer: BSplineTiming) -> np.ndarray:
         """Exact warm start: the free control points of the same curve in a refined family.
 
-        Knot insertion keeps the curve; a least-squares fit on enough points recovers the
-        refined control points to rounding (the coarse space is a subspace of the fine one).
+        Knot insertion keeps the curve; a least-squares fit on degree + 2 points in every
+        span of the finer family recovers its control points to rounding (the coarse space
+        is a subspace of the fine one, and every span is sampled however short it is).
         """
-        tau = np.linspace(0.0, 1.0, 8 * finer.n_ctrl)
+        tau = finer.span_points(finer.degree + 2)
         gamma = self.basis(tau, 0) @ self.full(x)
         B = finer.basis(tau, 0)
         free = slice(FIXED_END, finer.n_ctrl - FIXED_END)
@@ -242,6 +277,9 @@ class PaperTiming(Timing):
     highest_power: int = 10
     blends: int = 4
     name: str = "paper"
+    # The paper's method is reproduced as it was solved before scaling existed: its few
+    # polynomial directions are well scaled in τ already.
+    scaled: bool = False
 
     def __post_init__(self) -> None:
         if self.lowest_power < 4:

@@ -1,12 +1,23 @@
-"""Independent verification of a plan on a dense grid.
+"""Independent verification of a plan on a dense grid, with the peaks between its instants.
 
-Nothing here uses the dynamics tables or the optimiser's model functions: at every instant of
-a grid much denser than the optimiser's, the joint path is recomputed by inverse kinematics at
-the exact γ(t), the torque by ``pin.rnea``, its rate by ``pin.computeRNEADerivatives`` and
-``pin.crba`` ((∂τ/∂q) q̇ + (∂τ/∂v) q̈ + M q⃛), friction and contact from their definitions with
-the contact Jacobian's time variation from Pinocchio's LOCAL_WORLD_ALIGNED convention (the
-tables use the WORLD one), and current and voltage from the drive equations. The exported
-joint positions (interpolated tables) are checked against the path by forward kinematics.
+Nothing here uses the dynamics tables or the optimiser's model functions for the quantities it
+checks: at every instant of a grid much denser than the optimiser's, the joint path is
+recomputed by inverse kinematics at the exact γ(t) (by continuation in time from the robot's
+initial configuration, each Newton solve started from a Taylor prediction of the previous
+instant's solution), the torque by ``pin.rnea``, its rate by ``pin.computeRNEADerivatives``
+and ``pin.crba`` ((∂τ/∂q) q̇ + (∂τ/∂v) q̈ + M q⃛), friction and contact from their definitions
+with the contact Jacobian's time variation from Pinocchio's LOCAL_WORLD_ALIGNED convention
+(the tables use the WORLD one), and current and voltage from the drive equations.
+
+A smooth quantity can peak between two instants of any grid. So after the grid, every local
+maximum of |value|/bound that comes near its bound is bracketed by its neighbouring instants
+and the true peak located there by a golden-section search over the same computation at
+single instants; the located peaks enter the reported peaks and the pass/fail decision.
+
+The tables enter only as comparisons: the torque they give (reported), and the joint path they
+interpolate. The exported trajectory's q (:meth:`planner.result.Plan.sample_at`) is Newton's
+solution started from the latter, so it is not solved a second time here: it is the verified q
+(to Newton's tolerance) as long as the tables' q stays near it, which is checked.
 """
 
 from __future__ import annotations
@@ -20,10 +31,18 @@ import pinocchio as pin
 
 from planner.errors import KinematicsError
 from planner.kinematics import LWA, TaskMap, motion_matrix
-from planner.limits import all_limits
+from planner.limits import KINDS, Limit, all_limits
+from planner.paths import PathSample
 from planner.result import LimitResult, Plan
 
 log = logging.getLogger(__name__)
+
+#: Newton must put the tool this close to the path (m, or rad for orientation rows).
+IK_ACCEPT = 1e-10
+#: Peaks on the grid within this relative distance of their bound (or above it) are located.
+LOCATE_WITHIN = 1e-3
+#: Tolerance of the located peak's time, relative to t_f.
+LOCATE_XATOL = 1e-9
 
 
 @dataclass
@@ -32,14 +51,18 @@ class VerifyReport:
 
     Attributes:
         ok: True if every check passed.
-        samples: Number of instants checked.
+        samples: Number of instants on the grid.
         tolerance: Relative tolerance on the limits.
-        limits: Per limit, its peak from the direct computation.
-        max_tool_error: Largest distance of the exported q's tool from the path (m).
+        limits: Per limit, its peak from the direct computation (grid, or located between
+            instants).
+        max_tool_error: Largest distance of the tool from the path at the verified q (m).
         max_orientation_error: Largest orientation error for pose tasks (rad).
         boundary: Largest |q̇|, |q̈|, |q⃛| and tool |v|, |a|, |j| at t = 0 and t = t_f.
         min_gamma_d: Smallest γ̇ on the grid (>= 0 means no backward motion).
         table_torque_error: Largest |T_c(tables) − T_c(direct)| relative to the torque limit.
+        table_q_error: Largest |q(tables) − q(direct)| on the grid (rad or m): how far the
+            exported trajectory's Newton starts from the verified branch.
+        peaks_located: Number of grid peaks located between instants by scalar maximisation.
         failures: Human-readable failed checks.
     """
 
@@ -52,6 +75,8 @@ class VerifyReport:
     boundary: dict[str, float]
     min_gamma_d: float
     table_torque_error: float
+    table_q_error: float = 0.0
+    peaks_located: int = 0
     failures: list[str] = field(default_factory=list)
 
     def summary(self) -> str:
@@ -63,8 +88,9 @@ class VerifyReport:
                 else ""
             )
             return (
-                f"passed on {self.samples} instants (tool error {self.max_tool_error:.2g} m"
-                f"{orientation}, limits within {self.tolerance:g} relative)"
+                f"passed on {self.samples} instants and {self.peaks_located} located peaks "
+                f"(tool error {self.max_tool_error:.2g} m{orientation}, limits within "
+                f"{self.tolerance:g} relative)"
             )
         return "; ".join(self.failures)
 
@@ -79,138 +105,470 @@ class VerifyReport:
             "boundary": self.boundary,
             "min_gamma_d": self.min_gamma_d,
             "table_torque_error": self.table_torque_error,
+            "table_q_error": self.table_q_error,
+            "peaks_located": self.peaks_located,
             "limits": [lim.as_dict() for lim in self.limits],
             "failures": self.failures,
         }
 
 
-def _skew(p: np.ndarray) -> np.ndarray:
-    return np.array([[0, -p[2], p[1]], [p[2], 0, -p[0]], [-p[1], p[0], 0]])
+@dataclass(frozen=True)
+class Anchor:
+    """A verified point of the joint path, from which Newton starts at a nearby γ.
+
+    Attributes:
+        gamma: γ there (unit of γ).
+        q: Joint positions (nq,), rad or m.
+        d1: q' = dq/dγ (nq,).
+        d2: q'' (nq,).
+        d3: q''' (nq,).
+        d4: An estimate of q'''' (nq,), or None.
+    """
+
+    gamma: float
+    q: np.ndarray
+    d1: np.ndarray
+    d2: np.ndarray
+    d3: np.ndarray
+    d4: np.ndarray | None = None
+
+    def predict(self, gamma: float) -> np.ndarray:
+        """Taylor prediction of q at γ (rad or m), of fourth order if d4 is known."""
+        h = gamma - self.gamma
+        d3 = self.d3 if self.d4 is None else self.d3 + h / 4 * self.d4
+        return self.q + h * (self.d1 + h / 2 * (self.d2 + h / 3 * d3))
 
 
-def direct_quantities(plan: Plan, t: np.ndarray) -> dict[str, np.ndarray]:
-    """Every joint and drive quantity at times t, computed without the tables.
+class DirectModel:
+    """The direct, table-free computation of a plan's quantities at any instants.
+
+    One Pinocchio Data serves the inverse kinematics, the dynamics and the contact terms.
 
     Args:
         plan: The plan.
-        t: Times (s).
+    """
+
+    def __init__(self, plan: Plan) -> None:
+        robot = plan.robot
+        self.plan = plan
+        self.robot = robot
+        self.model = robot.model
+        self.tm = TaskMap.for_joint_path(robot, plan.dynamics.joint_path)
+        self.data = self.tm.data
+        self.opts = plan.dynamics.joint_path.options
+        self.fid = robot.tool_frame_id
+        self.nq = robot.nq
+        # crba fills the upper triangle (all of it in some Pinocchio versions): mirror it.
+        self._lower = np.tril(np.ones((self.nq, self.nq), dtype=bool), -1)
+
+    def evaluate(
+        self, t: np.ndarray, start: Anchor | None = None, anchors: list[Anchor] | None = None
+    ) -> dict[str, np.ndarray]:
+        """Every joint and drive quantity at times t.
+
+        Newton runs by continuation along t: each instant starts from a fourth-order Taylor
+        prediction of the previous instant's solution (q'''' from a difference of q''').
+
+        Args:
+            t: Times (s), (K,); increasing unless ``anchors`` is given.
+            start: A verified point near γ(t[0]) to start the continuation from; None starts
+                from the robot's initial configuration (the branch the joint path was built
+                on).
+            anchors: Instead of the continuation, one verified point per instant near its γ
+                (instants in any order).
+
+        Returns:
+            Arrays (K, nq): q, qd, qdd, qddd, torque, torque_rate, current, current_rate,
+            voltage (the last three NaN where a joint has no drive) and the joint path's
+            γ-derivatives d1, d2, d3; (K,): gamma, gamma_d, tool_error (m), orientation_error
+            (rad, 0 for position tasks); (K, 3): tool_v (m/s), tool_a (m/s²), tool_j (m/s³);
+            and the path sample.
+
+        Raises:
+            KinematicsError: If Newton does not reach the path at an instant.
+        """
+        robot = self.robot
+        t = np.asarray(t, dtype=float)
+        K, nq = t.size, self.nq
+        g, gd, gdd, gddd = self.plan.timing_at(t)
+        sample = self.plan.path.sample(g)
+        q, d1, d2, d3, tool_p, tool_R = self._joint_path(t, g, sample, start, anchors)
+        gd_, gdd_, gddd_ = gd[:, None], gdd[:, None], gddd[:, None]
+        qd = d1 * gd_
+        qdd = d2 * gd_**2 + d1 * gdd_
+        qddd = d3 * gd_**3 + 3 * d2 * gd_ * gdd_ + d1 * gddd_
+        tau, tau_d, tau_c, tau_dc = self._dynamics(q, qd, qdd, qddd)
+        out = {"q": q, "qd": qd, "qdd": qdd, "qddd": qddd, "d1": d1, "d2": d2, "d3": d3}
+        # Drive torque: rigid body, then friction, then contact.
+        for j, spec in enumerate(robot.joints):
+            tau[:, j] += spec.friction.torque(qd[:, j])
+            tau_d[:, j] += spec.friction.torque_rate(qd[:, j], qdd[:, j])
+        tau += tau_c
+        tau_d += tau_dc
+        out["torque"], out["torque_rate"] = tau, tau_d
+        for key in ("current", "current_rate", "voltage"):
+            out[key] = np.full((K, nq), np.nan)
+        for j, spec in enumerate(robot.joints):
+            dr = spec.drive
+            if dr is None:
+                continue
+            current = tau[:, j] / (dr.gear_ratio * dr.torque_constant)
+            rate = tau_d[:, j] / (dr.gear_ratio * dr.torque_constant)
+            out["current"][:, j] = current
+            out["current_rate"][:, j] = rate
+            out["voltage"][:, j] = (
+                dr.inductance * rate + dr.resistance * current
+                + dr.back_emf_constant * dr.gear_ratio * qd[:, j]
+            )
+        out["gamma"], out["gamma_d"] = g, gd
+        out["tool_v"] = sample.dp * gd_
+        out["tool_a"] = sample.ddp * gd_**2 + sample.dp * gdd_
+        out["tool_j"] = sample.dddp * gd_**3 + 3 * sample.ddp * (gd * gdd)[:, None] \
+            + sample.dp * gddd_
+        lin_rows = [r for r in robot.task_rows if r < 3]
+        out["tool_error"] = np.linalg.norm((sample.p - tool_p)[:, lin_rows], axis=1)
+        out["orientation_error"] = (
+            np.zeros(K) if tool_R is None else _rotation_angle(tool_R, sample.rotation)
+        )
+        out["sample"] = sample
+        return out
+
+    def _joint_path(
+        self,
+        t: np.ndarray,
+        g: np.ndarray,
+        sample: PathSample,
+        start: Anchor | None,
+        anchors: list[Anchor] | None,
+    ) -> tuple[Any, ...]:
+        """Newton at every γ, and the joint path's γ-derivatives there.
+
+        Args:
+            t: Times (s), for messages.
+            g: γ at the instants (K,).
+            sample: The path at g.
+            start: See :meth:`evaluate`.
+            anchors: See :meth:`evaluate`.
+
+        Returns:
+            q, q', q'', q''' (K, nq); where q puts the tool: its position (K, 3), m, and its
+            rotation (K, 3, 3), or None for a position task.
+
+        Raises:
+            KinematicsError: If Newton does not reach the path at an instant.
+        """
+        robot, data, tm, fid, opts = self.robot, self.data, self.tm, self.fid, self.opts
+        K, nq = g.size, self.nq
+        pose = robot.is_pose_task
+        r1, r2, r3 = sample.motion(1), sample.motion(2), sample.motion(3)
+        q, d1, d2, d3 = (np.empty((K, nq)) for _ in range(4))
+        tool_p = np.empty((K, 3))
+        tool_R = np.empty((K, 3, 3)) if pose else None
+        zero = np.zeros(nq)
+        # The continuation's last point: γ, q, q', q'', q''' and an estimate of q''''.
+        last = None if start is None else (
+            start.gamma, start.q, start.d1, start.d2, start.d3,
+            zero if start.d4 is None else start.d4)
+        for k in range(K):
+            gk = g[k]
+            if anchors is not None:
+                seed = anchors[k].predict(gk)
+            elif last is None:
+                seed = robot.initial_configuration
+            else:
+                g0, q0, p1, p2, p3, p4 = last
+                h = gk - g0
+                seed = q0 + h * (p1 + h / 2 * (p2 + h / 3 * (p3 + h / 4 * p4)))
+            qk, err, Jx = tm.newton(seed, sample.p[k], sample.rotation[k] if pose else None,
+                                    opts)
+            if err > IK_ACCEPT:
+                raise KinematicsError(
+                    f"verification: inverse kinematics misses the path by {err:.3g} m (or rad) "
+                    f"at t = {t[k]:.6g} s, γ = {gk:.6g}; increase --samples "
+                    "(PlanOptions.nodes)"
+                )
+            a1, a2, a3, _, _ = tm.derivatives(qk, Jx, r1[k], r2[k], r3[k])
+            if anchors is None:
+                # q'''' from the last two q''': the prediction error drops to O(Δγ⁵), so
+                # Newton mostly stops at its first check.
+                a4 = zero if last is None or gk == last[0] else (a3 - last[4]) / (gk - last[0])
+                last = (gk, qk, a1, a2, a3, a4)
+            q[k], d1[k], d2[k], d3[k] = qk, a1, a2, a3
+            # derivatives() ends with the frame placements at qk: the tool where q puts it.
+            M_tool = data.oMf[fid]
+            tool_p[k] = M_tool.translation
+            if pose:
+                tool_R[k] = M_tool.rotation
+        return q, d1, d2, d3, tool_p, tool_R
+
+    def _dynamics(
+        self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, qddd: np.ndarray
+    ) -> tuple[np.ndarray, ...]:
+        """Rigid-body torque and its rate, and the contact's, at every instant.
+
+        Args:
+            q: Joint positions (K, nq), rad or m.
+            qd: Velocities (K, nq).
+            qdd: Accelerations (K, nq).
+            qddd: Jerks (K, nq).
+
+        Returns:
+            τ_rb and dτ_rb/dt, then the contact's τ and dτ/dt (zero without contact), each
+            (K, nq), in N m (N) and N m/s (N/s).
+        """
+        model, data, fid, nq, lower = self.model, self.data, self.fid, self.nq, self._lower
+        K = q.shape[0]
+        contact = self.robot.contact
+        tau, tau_d = np.empty((K, nq)), np.empty((K, nq))
+        if contact.force > 0:
+            J, dJ = np.empty((K, 3, nq)), np.empty((K, 3, nq))
+        for k in range(K):
+            qk, qdk, qddk = q[k], qd[k], qdd[k]
+            tau[k] = pin.rnea(model, data, qk, qdk, qddk)
+            dq_, dv_, _ = pin.computeRNEADerivatives(model, data, qk, qdk, qddk)
+            rate = dq_ @ qdk + dv_ @ qddk  # before crba, which reuses the same Data
+            M = pin.crba(model, data, qk)
+            tau_d[k] = rate + np.where(lower, M.T, M) @ qddd[k]
+            if contact.force > 0:
+                pin.computeJointJacobiansTimeVariation(model, data, qk, qdk)
+                pin.updateFramePlacements(model, data)
+                J[k] = motion_matrix(pin.getFrameJacobian(model, data, fid, LWA), nq)[:3]
+                dJ[k] = motion_matrix(
+                    pin.getFrameJacobianTimeVariation(model, data, fid, LWA), nq)[:3]
+        if contact.force <= 0:
+            return tau, tau_d, np.zeros((K, nq)), np.zeros((K, nq))
+        # μ f_n Jᵀ v / sqrt(|v|² + ε²) and its time derivative, all instants at once.
+        v = np.einsum("kij,kj->ki", J, qd)
+        a = np.einsum("kij,kj->ki", J, qdd) + np.einsum("kij,kj->ki", dJ, qd)
+        den = np.sqrt(np.einsum("ki,ki->k", v, v) + contact.smoothing_velocity**2)[:, None]
+        Jv = np.einsum("kij,ki->kj", J, v)
+        tau_c = contact.force * Jv / den
+        tau_dc = contact.force * (
+            (np.einsum("kij,ki->kj", dJ, v) + np.einsum("kij,ki->kj", J, a)) / den
+            - Jv * np.einsum("ki,ki->k", v, a)[:, None] / den**3
+        )
+        return tau, tau_d, tau_c, tau_dc
+
+
+def anchor(d: dict[str, np.ndarray], k: int) -> Anchor:
+    """The verified point at instant k of an evaluation (:meth:`DirectModel.evaluate`).
+
+    Args:
+        d: The evaluation.
+        k: The instant.
 
     Returns:
-        Arrays (K, nq): q, qd, qdd, qddd, torque, torque_rate, current, current_rate,
-        voltage (NaN without drive); (K,): gamma, gamma_d; (K, 3) tool velocity etc.
+        Its γ, q, q', q'', q''' and, from the neighbouring instants, an estimate of q''''.
     """
-    robot = plan.robot
-    model = robot.model
-    data = model.createData()
-    fid = robot.tool_frame_id
-    g, gd, gdd, gddd = plan.timing_at(t)
-    sample = plan.path.sample(g)
-    q_guess = plan.dynamics.at(g)["q"].T
-    tm = TaskMap.for_joint_path(robot, plan.dynamics.joint_path)
-    r1, r2, r3 = sample.motion(1), sample.motion(2), sample.motion(3)
-    nq = robot.nq
-    K = t.size
-    out = {k: np.full((K, nq), np.nan) for k in
-           ("q", "qd", "qdd", "qddd", "torque", "torque_rate", "current", "current_rate",
-            "voltage")}
-    contact = robot.contact
-    opts = plan.dynamics.joint_path.options
-    for k in range(K):
-        R_target = sample.rotation[k] if robot.is_pose_task else None
-        q, err, Jx = tm.newton(q_guess[k], sample.p[k], R_target, opts)
-        if err > 1e-10:
-            raise KinematicsError(
-                f"verification: inverse kinematics misses the path by {err:.3g} m (or rad) at "
-                f"t = {t[k]:.6g} s, γ = {g[k]:.6g}; increase --samples (PlanOptions.nodes)"
-            )
-        d1, d2, d3, _, _ = tm.derivatives(q, Jx, r1[k], r2[k], r3[k])
-        qd = d1 * gd[k]
-        qdd = d2 * gd[k] ** 2 + d1 * gdd[k]
-        qddd = d3 * gd[k] ** 3 + 3 * d2 * gd[k] * gdd[k] + d1 * gddd[k]
-        tau = pin.rnea(model, data, q, qd, qdd).copy()
-        dq_, dv_, _ = pin.computeRNEADerivatives(model, data, q, qd, qdd)
-        M = pin.crba(model, data, q)
-        M = np.triu(M) + np.triu(M, 1).T
-        tau_d = dq_ @ qd + dv_ @ qdd + M @ qddd
-        for j, spec in enumerate(robot.joints):
-            tau[j] += spec.friction.torque(qd[j])
-            tau_d[j] += spec.friction.torque_rate(qd[j], qdd[j])
-        if contact.force > 0:
-            pin.computeJointJacobiansTimeVariation(model, data, q, qd)
-            pin.updateFramePlacements(model, data)
-            J = motion_matrix(pin.getFrameJacobian(model, data, fid, LWA), nq)[:3]
-            dJ = motion_matrix(pin.getFrameJacobianTimeVariation(model, data, fid, LWA), nq)[:3]
-            v = J @ qd
-            a = J @ qdd + dJ @ qd
-            den = np.sqrt(v @ v + contact.smoothing_velocity**2)
-            tau += contact.force * J.T @ v / den
-            tau_d += contact.force * ((dJ.T @ v + J.T @ a) / den - J.T @ v * (v @ a) / den**3)
-        out["q"][k], out["qd"][k], out["qdd"][k], out["qddd"][k] = q, qd, qdd, qddd
-        out["torque"][k], out["torque_rate"][k] = tau, tau_d
-        for j, spec in enumerate(robot.joints):
-            d = spec.drive
-            if d is None:
-                continue
-            current = tau[j] / (d.gear_ratio * d.torque_constant)
-            rate = tau_d[j] / (d.gear_ratio * d.torque_constant)
-            out["current"][k, j] = current
-            out["current_rate"][k, j] = rate
-            out["voltage"][k, j] = (
-                d.inductance * rate + d.resistance * current
-                + d.back_emf_constant * d.gear_ratio * qd[j]
-            )
-    out["gamma"], out["gamma_d"] = g, gd
-    out["tool_v"] = sample.dp * gd[:, None]
-    out["tool_a"] = sample.ddp * gd[:, None] ** 2 + sample.dp * gdd[:, None]
-    out["tool_j"] = (
-        sample.dddp * gd[:, None] ** 3
-        + 3 * sample.ddp * (gd * gdd)[:, None]
-        + sample.dp * gddd[:, None]
+    g, d3 = d["gamma"], d["d3"]
+    lo, hi = max(k - 1, 0), min(k + 1, g.size - 1)
+    d4 = (d3[hi] - d3[lo]) / (g[hi] - g[lo]) if g[hi] > g[lo] else None
+    return Anchor(float(g[k]), d["q"][k], d["d1"][k], d["d2"][k], d3[k], d4)
+
+
+def _rotation_angle(R: np.ndarray, R_target: np.ndarray) -> np.ndarray:
+    """Angle of Rᵀ R_target per instant (rad), accurate for tiny angles too.
+
+    atan2(|vee(A − Aᵀ)|/2, (tr A − 1)/2) = atan2(sin θ, cos θ): unlike arccos of the trace
+    alone, it resolves the sub-nanoradian errors this module checks.
+    """
+    A = np.einsum("kji,kjl->kil", R, R_target)
+    s = 0.5 * np.linalg.norm(
+        np.stack([A[:, 2, 1] - A[:, 1, 2], A[:, 0, 2] - A[:, 2, 0], A[:, 1, 0] - A[:, 0, 1]],
+                 axis=1),
+        axis=1,
     )
-    out["q_table"] = q_guess
-    out["sample"] = sample
-    return out
+    c = 0.5 * (np.trace(A, axis1=1, axis2=2) - 1.0)
+    return np.arctan2(s, c)
 
 
-def _limit_peaks(plan: Plan, t: np.ndarray, d: dict[str, np.ndarray]) -> list[LimitResult]:
-    """Peaks of every limit from the direct quantities."""
-    key = {"velocity": "qd", "acceleration": "qdd", "jerk": "qddd", "torque": "torque",
-           "current": "current", "current_rate": "current_rate", "voltage": "voltage"}
+def direct_quantities(plan: Plan, t: np.ndarray, start: Anchor | None = None
+                      ) -> dict[str, np.ndarray]:
+    """Every joint and drive quantity at increasing times t, computed without the tables.
+
+    Args:
+        plan: The plan.
+        t: Increasing times (s).
+        start: A verified point near γ(t[0]) (see :func:`anchor`); None starts from the
+            robot's initial configuration, which suits t[0] = 0.
+
+    Returns:
+        See :meth:`DirectModel.evaluate`.
+    """
+    return DirectModel(plan).evaluate(t, start)
+
+
+def _key(lim: Limit) -> str:
+    return KINDS[lim.kind][1]
+
+
+def _grid_peak_candidates(ratio: np.ndarray, within: float) -> np.ndarray:
+    """Instants of local maxima of |value|/bound that may reach the bound between instants.
+
+    A local maximum qualifies if its grid value, or the vertex of the parabola through it and
+    its neighbours (the peak a smooth profile has between them), is within ``within`` of 1.
+
+    Args:
+        ratio: |value|/bound on the grid (K,).
+        within: Relative distance to the bound.
+
+    Returns:
+        The instants k (increasing).
+    """
+    K = ratio.size
+    if K < 2:
+        return np.zeros(0, dtype=int)
+    left = np.r_[-np.inf, ratio[:-1]]
+    right = np.r_[ratio[1:], -np.inf]
+    k = np.flatnonzero((ratio >= left) & (ratio >= right))
+    vertex = ratio[k].copy()
+    inner = (k > 0) & (k < K - 1)
+    ki = k[inner]
+    a, b, c = ratio[ki - 1], ratio[ki], ratio[ki + 1]
+    curv = a - 2 * b + c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        est = b - (c - a) ** 2 / (8 * curv)
+    vertex[inner] = np.where(curv < 0, np.maximum(b, est), b)
+    return k[vertex >= 1.0 - within]
+
+
+@dataclass
+class _Peak:
+    """A located peak: its limit, and the largest |value| seen, with its time (s) and γ."""
+
+    limit: Limit
+    value: float
+    t: float
+    gamma: float
+
+
+def _locate_peaks(direct: DirectModel, t: np.ndarray, d: dict[str, np.ndarray],
+                  limits: list[Limit], within: float) -> list[_Peak]:
+    """Locate the true peaks of the grid's near-critical local maxima between instants.
+
+    A golden-section search for the maximum of |value| on [t_{k−1}, t_{k+1}] around each
+    candidate instant k, all candidates at once: each step evaluates one instant per
+    candidate in a single batch, so that the timing and the path are evaluated once a step
+    rather than once an instant. Each search stops at a bracket of LOCATE_XATOL t_f.
+
+    Args:
+        direct: The direct computation.
+        t: The grid (s).
+        d: The direct quantities on it.
+        limits: The pointwise limits.
+        within: Relative distance to the bound of the grid peaks to locate.
+
+    Returns:
+        One located peak per candidate (its value never below the grid's at k).
+    """
+    cands: list[tuple[Limit, int]] = []
+    for lim in limits:
+        ratio = np.abs(d[_key(lim)][:, lim.index]) / lim.bound
+        cands += [(lim, int(k)) for k in _grid_peak_candidates(ratio, within)]
+    if not cands:
+        return []
+    n = t.size
+    ks = np.array([k for _, k in cands])
+    keys = [_key(lim) for lim, _ in cands]
+    cols = [lim.index for lim, _ in cands]
+    starts = [anchor(d, k) for k in ks]
+    peaks = [_Peak(lim, float(abs(d[_key(lim)][k, lim.index])), float(t[k]),
+                   float(d["gamma"][k])) for lim, k in cands]
+
+    def values(sel: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """|value| of the selected candidates at their instants x; updates their best."""
+        r = direct.evaluate(x, anchors=[starts[i] for i in sel])
+        out = np.empty(sel.size)
+        for m, i in enumerate(sel):
+            out[m] = abs(r[keys[i]][m, cols[i]])
+            if out[m] > peaks[i].value:
+                peaks[i].value, peaks[i].t = float(out[m]), float(x[m])
+                peaks[i].gamma = float(r["gamma"][m])
+        return out
+
+    inv_phi = (np.sqrt(5.0) - 1.0) / 2.0
+    lo, hi = t[np.maximum(ks - 1, 0)], t[np.minimum(ks + 1, n - 1)]
+    x1, x2 = hi - inv_phi * (hi - lo), lo + inv_phi * (hi - lo)
+    every = np.arange(len(cands))
+    both = values(np.r_[every, every], np.r_[x1, x2])
+    f1, f2 = both[: every.size], both[every.size :]
+    xatol = LOCATE_XATOL * direct.plan.t_f
+    while True:
+        active = np.flatnonzero(hi - lo > xatol)
+        if active.size == 0:
+            break
+        # Keep the sub-bracket holding the larger interior value; one new point in each.
+        left = f1[active] >= f2[active]
+        ia, ib = active[left], active[~left]
+        hi[ia], x2[ia], f2[ia] = x2[ia], x1[ia], f1[ia]
+        x1[ia] = hi[ia] - inv_phi * (hi[ia] - lo[ia])
+        lo[ib], x1[ib], f1[ib] = x1[ib], x2[ib], f2[ib]
+        x2[ib] = lo[ib] + inv_phi * (hi[ib] - lo[ib])
+        f_new = values(np.r_[ia, ib], np.r_[x1[ia], x2[ib]])
+        f1[ia], f2[ib] = f_new[: ia.size], f_new[ia.size :]
+    return peaks
+
+
+def _limit_peaks(direct: DirectModel, t: np.ndarray, d: dict[str, np.ndarray],
+                 within: float | None) -> tuple[list[LimitResult], int]:
+    """Peaks of every limit from the direct quantities, located between instants.
+
+    Args:
+        direct: The direct computation (for single instants).
+        t: The grid (s).
+        d: The direct quantities on it.
+        within: Locate the grid peaks within this relative distance of their bound; None
+            keeps the grid's values.
+
+    Returns:
+        The limits' results and how many peaks were located.
+    """
+    plan = direct.plan
+    limits = all_limits(plan.robot)
+    pointwise = [lim for lim in limits if lim.kind != "rms_current"]
+    located = [] if within is None else _locate_peaks(direct, t, d, pointwise, within)
     out = []
-    for lim in all_limits(plan.robot):
+    for lim in limits:
         if lim.kind == "rms_current":
             i2 = d["current"][:, lim.index] ** 2
             peak = float(np.sqrt(np.trapezoid(i2, t) / plan.t_f))
-            k = -1
+            t_peak = g_peak = float("nan")
         else:
-            vals = np.abs(d[key[lim.kind]][:, lim.index])
+            vals = np.abs(d[_key(lim)][:, lim.index])
             k = int(np.argmax(vals))
-            peak = float(vals[k])
+            peak, t_peak, g_peak = float(vals[k]), float(t[k]), float(d["gamma"][k])
+            for p in located:
+                if p.limit == lim and p.value > peak:
+                    peak, t_peak, g_peak = p.value, p.t, p.gamma
         margin = 1.0 - peak / lim.bound
-        out.append(LimitResult(
-            lim.name, lim.kind, lim.joint, lim.bound, lim.unit, peak, margin, margin < 1e-3,
-            float(t[k]) if k >= 0 else float("nan"),
-            float(d["gamma"][k]) if k >= 0 else float("nan"),
-        ))
-    return out
+        out.append(LimitResult(lim.name, lim.kind, lim.joint, lim.bound, lim.unit, peak, margin,
+                               margin < 1e-3, t_peak, g_peak))
+    if located:
+        log.debug("verification: located %d peaks between the grid instants", len(located))
+    return out, len(located)
 
 
-def verify(plan: Plan, samples: int | None = None, tolerance: float = 1e-6) -> VerifyReport:
-    """Check a plan independently on a dense time grid.
+def verify(plan: Plan, samples: int | None = None, tolerance: float = 1e-6,
+           locate_within: float | None = LOCATE_WITHIN) -> VerifyReport:
+    """Check a plan independently on a dense time grid and at its peaks between instants.
 
     Args:
         plan: The plan.
         samples: Instants to check (default: 10× the optimiser's samples, at least 2000).
         tolerance: Relative tolerance on every limit.
+        locate_within: Every local maximum of |value|/bound on the grid within this relative
+            distance of its bound (or above it) is located between its neighbouring instants;
+            None checks the grid instants only.
 
     Returns:
         The report (``ok`` False if any check failed; the failures say which and where).
     """
     n = samples or max(2000, 10 * plan.samples)
     t = np.linspace(0.0, plan.t_f, n)
-    d = direct_quantities(plan, t)
+    direct = DirectModel(plan)
+    d = direct.evaluate(t)
     failures = []
-    limits = _limit_peaks(plan, t, d)
+    limits, located = _limit_peaks(direct, t, d, locate_within)
     for lim in limits:
         if lim.margin < -tolerance:
             failures.append(
@@ -218,23 +576,10 @@ def verify(plan: Plan, samples: int | None = None, tolerance: float = 1e-6) -> V
                 f"at t = {lim.t:.4g} s"
             )
     robot = plan.robot
-    rows = robot.task_rows
-    sample = d["sample"]
-    # The exported trajectory's q (what a controller plays), checked by forward kinematics.
-    traj = plan.sample_at(t)
-    tool_err, ori_err, k_tool, k_ori = 0.0, 0.0, 0, 0
-    data = robot.model.createData()
-    lin_rows = [r for r in rows if r < 3]
-    for k in range(n):
-        pin.framesForwardKinematics(robot.model, data, traj.q[k])
-        M = data.oMf[robot.tool_frame_id]
-        e = float(np.linalg.norm((sample.p[k] - M.translation)[lin_rows]))
-        if e > tool_err:
-            tool_err, k_tool = e, k
-        if robot.is_pose_task:
-            rot_err = float(np.linalg.norm(pin.log3(M.rotation.T @ sample.rotation[k])))
-            if rot_err > ori_err:
-                ori_err, k_ori = rot_err, k
+    k_tool = int(np.argmax(d["tool_error"]))
+    tool_err = float(d["tool_error"][k_tool])
+    k_ori = int(np.argmax(d["orientation_error"]))
+    ori_err = float(d["orientation_error"][k_ori])
     if tool_err > 1e-9:
         failures.append(
             f"tool leaves the path by {tool_err:.3g} m (> 1e-9 m) at t = {t[k_tool]:.6g} s"
@@ -245,8 +590,8 @@ def verify(plan: Plan, samples: int | None = None, tolerance: float = 1e-6) -> V
             f"t = {t[k_ori]:.6g} s"
         )
     boundary = {}
-    for name, arr in (("qd", d["qd"]), ("qdd", d["qdd"]), ("qddd", d["qddd"]),
-                      ("tool_v", d["tool_v"]), ("tool_a", d["tool_a"]), ("tool_j", d["tool_j"])):
+    for name in ("qd", "qdd", "qddd", "tool_v", "tool_a", "tool_j"):
+        arr = d[name]
         boundary[name] = float(max(np.abs(arr[0]).max(), np.abs(arr[-1]).max()))
     for name, val in boundary.items():
         if val > 1e-9:
@@ -254,8 +599,20 @@ def verify(plan: Plan, samples: int | None = None, tolerance: float = 1e-6) -> V
     min_gd = float(d["gamma_d"].min())
     if min_gd < -1e-12:
         failures.append(f"γ̇ = {min_gd:.3g} < 0: the tool moves backwards")
+    # The tables' values, for comparison only (no Newton: the exported q is Newton's solution
+    # from the tables' q, so it is on the verified branch if that q is near the verified one).
+    traj = plan.sample_at(t, kinematics=False)
     scale = np.array([j.torque_limit for j in robot.joints])
     table_err = float(np.max(np.abs(traj.torque - d["torque"]) / scale))
+    dev = np.max(np.abs(traj.q - d["q"]), axis=1)
+    k_q = int(np.argmax(dev))
+    table_q_err = float(dev[k_q])
+    branch = direct.opts.branch_jump
+    if not table_q_err <= branch:
+        failures.append(
+            f"the tables' joint path is {table_q_err:.3g} rad (or m) from the verified one at "
+            f"t = {t[k_q]:.6g} s (> {branch:g}): the exported q may be on another branch"
+        )
     report = VerifyReport(
         ok=not failures,
         samples=n,
@@ -266,6 +623,8 @@ def verify(plan: Plan, samples: int | None = None, tolerance: float = 1e-6) -> V
         boundary=boundary,
         min_gamma_d=min_gd,
         table_torque_error=table_err,
+        table_q_error=table_q_err,
+        peaks_located=located,
         failures=failures,
     )
     log.info("verification: %s", report.summary())

@@ -211,3 +211,36 @@ def ur5_line_dyn(ur5: Robot, ur5_line_jp: JointPath) -> PathDynamics:
 @pytest.fixture(scope="session")
 def ur5_arc_dyn(ur5: Robot, ur5_arc_jp: JointPath) -> PathDynamics:
     return build_path_dynamics(ur5, ur5_arc_jp)
+
+
+def ruckig_duration(d: float, v: float, a: float, j: float) -> float:
+    """Ruckig's time-optimal 1-DoF rest-to-rest duration over d (the reference), s."""
+    import ruckig
+
+    inp = ruckig.InputParameter(1)
+    inp.current_position, inp.target_position = [0.0], [d]
+    inp.current_velocity, inp.current_acceleration = [0.0], [0.0]
+    inp.target_velocity, inp.target_acceleration = [0.0], [0.0]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
+    traj = ruckig.Trajectory(1)
+    assert ruckig.Ruckig(1).calculate(inp, traj) in (ruckig.Result.Working, ruckig.Result.Finished)
+    return float(traj.duration)
+
+
+def rail_robot(directory: Path, d: float, v: float, a: float | None, j: float | None) -> Robot:
+    """The slider moving d metres along x under |q̇| <= v, |q̈| <= a, |q⃛| <= j (None: none).
+
+    tests/data/slider.urdf with its rail lengthened to ±1 km, for the long moves.
+    """
+    urdf = directory / "rail.urdf"
+    text = (DATA / "slider.urdf").read_text()
+    urdf.write_text(text.replace('lower="-1" upper="2"', 'lower="-1000" upper="1000"'))
+    cfg = {
+        "urdf": str(urdf),
+        "tool_frame": "tool",
+        "task": ["x"],
+        "initial_configuration": [0.0],
+        "joints": {"rail": {"velocity_limit": v, "acceleration_limit": a, "jerk_limit": j}},
+        "path": {"type": "line", "start": [0.0, 0.0, 0.0], "end": [d, 0.0, 0.0]},
+    }
+    return load_robot(write_config(directory, cfg, f"rail_{d}_{v}_{a}_{j}.yaml"))

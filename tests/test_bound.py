@@ -10,12 +10,20 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import DATA, SCARA_YAML
+import ruckig
+from conftest import DATA, SCARA_YAML, rail_robot, ruckig_duration
 
-from planner.bound import BoundResult, lower_bound, relaxed_rows, speed_bound
+from planner.bound import (
+    BoundResult,
+    lower_bound,
+    relaxed_rows,
+    rest_to_rest_time,
+    speed_bound,
+)
 from planner.dynamics import PathDynamics, build_path_dynamics, drive_torque
 from planner.errors import InfeasibleError
 from planner.kinematics import solve_joint_path
@@ -312,3 +320,179 @@ def test_voltage_kept_only_where_its_inductance_term_is_bounded(
     no_l = drive_variant(scara, scara_dyn, "elbow", current_rate_limit=None, inductance=0.0)
     kept = lower_bound(no_l, 500, compare_gridpoints=None)
     assert "voltage[elbow]" in kept.constraints
+
+
+# --- per-joint rest-to-rest times (Ruckig and closed forms) ---------------------------------------
+
+#: Relative slack of the comparisons with Ruckig's duration: round-off of its root finding.
+RUCKIG_REL = 1e-9
+#: The SCARA bound on 1000 points before the per-joint times were added (s).
+SCARA_TOPPRA_T_F = 2.71319
+
+
+def s_curve_time(d: float, v: float, a: float, j: float) -> float:
+    """The textbook seven-phase rest-to-rest time over |d| (an oracle independent of Ruckig).
+
+    Reaching speed w from rest takes w/a + a/j when w >= a²/j (the acceleration saturates),
+    else 2 sqrt(w/j), covering w/2 times that; a move too short to reach v peaks at the w that
+    covers d/2.
+    """
+    d = abs(d)
+
+    def ramp(w: float) -> float:
+        return w / a + a / j if w >= a * a / j else 2 * np.sqrt(w / j)
+
+    if d >= v * ramp(v):
+        return 2 * ramp(v) + (d - v * ramp(v)) / v
+    w = (-(a * a / j) + np.sqrt((a * a / j) ** 2 + 4 * a * d)) / 2  # w²/a + w a/j = d
+    if w >= a * a / j:
+        return 2 * ramp(w)
+    return 4 * (d / (2 * j)) ** (1 / 3)  # 2 w sqrt(w/j) = d
+
+
+def rail_dynamics(
+    directory: Path, d: float, v: float, a: float | None, j: float | None
+) -> PathDynamics:
+    """The rail's path dynamics (conftest.rail_robot)."""
+    robot = rail_robot(directory, d, v, a, j)
+    return build_path_dynamics(robot, solve_joint_path(robot, make_path(robot.path_config)))
+
+
+def test_s_curve_oracle_against_hand_values_and_ruckig() -> None:
+    # 2 m at v 1, a 2, j 10: ramps of 0.2 + 0.3 + 0.2 s cover 0.35 m each, cruise 1.3 s.
+    assert s_curve_time(2.0, 1.0, 2.0, 10.0) == pytest.approx(2.7, rel=1e-12)
+    # 5 cm never reaches v: peak w with w²/2 + 0.2 w = 0.05 (w = 0.1742 < a²/j = 0.4), so the
+    # ramps are jerk-only: 4 (0.05 / 20)^(1/3).
+    assert s_curve_time(0.05, 1.0, 2.0, 10.0) == pytest.approx(4 * 0.0025 ** (1 / 3), rel=1e-12)
+    for case in [(0.05, 1, 2, 10), (0.6, 1, 2, 10), (2, 1, 2, 10), (3, 5, 2, 10), (1, 1, 100, 1)]:
+        assert ruckig_duration(*case) == pytest.approx(s_curve_time(*case), rel=RUCKIG_REL)
+
+
+@pytest.mark.parametrize(
+    ("d", "v", "a", "j"),
+    [
+        (0.05, 1.0, 2.0, 10.0),
+        (2.0, 1.0, 2.0, 10.0),
+        (100.0, 1.0, 2.0, 10.0),
+        (250.0, 1.0, 2.0, 10.0),
+        (-1.5, 1.0, 2.0, 10.0),  # backwards
+        (2.0, 2.0, 0.5, 100.0),  # jerk nearly irrelevant: Ruckig a/j above the trapezoid
+        (0.3, 3.0, 1.0, 100.0),  # triangle of speed with short jerk ramps
+        (5.0, 0.5, 4.0, 2.0),  # jerk-dominated: the acceleration limit never binds
+    ],
+)
+def test_rail_bound_is_ruckigs_time_and_never_above(tmp_path, d, v, a, j) -> None:
+    bound = lower_bound(rail_dynamics(tmp_path, d, v, a, j), 1000)
+    reference = ruckig_duration(abs(d), v, a, j)
+    assert bound.t_f <= reference * (1 + RUCKIG_REL)
+    assert bound.t_f == pytest.approx(reference, rel=RUCKIG_REL)
+    assert bound.t_f == pytest.approx(s_curve_time(d, v, a, j), rel=RUCKIG_REL)
+    assert bound.source == "ruckig[rail]"
+    assert bound.joint_times == {"rail": pytest.approx(reference, rel=RUCKIG_REL)}
+    assert bound.joint_methods == {"rail": "ruckig"}
+    # The TOPP-RA part ignores jerk: it is the (v, a) trapezoid or triangle, below Ruckig.
+    assert bound.toppra_t_f < bound.t_f
+    assert bound.uncertified == ["jerk[rail]"]
+
+
+def test_rail_two_metres_fields(tmp_path) -> None:
+    b = lower_bound(rail_dynamics(tmp_path, 2.0, 1.0, 2.0, 10.0), 1000)
+    assert b.t_f == pytest.approx(2.7, rel=RUCKIG_REL)
+    # TOPP-RA without jerk: 2 m / 1 m/s + (1 m/s) / (2 m/s²) = 2.5 s, up to the discretisation.
+    assert b.toppra_t_f == pytest.approx(2.5, rel=1e-5)
+    # The discretisation fields describe TOPP-RA, not the per-joint time.
+    assert b.t[-1] == b.toppra_t_f == b.history[-1]
+    assert b.discretisation_change == pytest.approx(
+        abs(b.toppra_t_f - b.t_f_coarse) / b.toppra_t_f, rel=1e-12
+    )
+    assert b.discretisation_change < 1e-4
+    assert any(d.startswith("jerk[rail]") for d in b.dropped)
+    assert "ruckig[rail]" in b.summary() and "TOPP-RA" in b.summary()
+
+
+@pytest.mark.parametrize(
+    ("d", "v", "a", "expected"),
+    [
+        (2.0, 1.0, 2.0, 2.5),  # trapezoid: d/v + v/a
+        (0.5, 1.0, 2.0, 1.0),  # triangle: 2 sqrt(d/a), peak 1 m/s exactly at the switch
+        (0.2, 1.0, 2.0, 2 * np.sqrt(0.1)),  # triangle below the speed limit
+        (2.0, 1.0, None, 2.0),  # speed only: d/v
+    ],
+)
+def test_rail_without_jerk_matches_the_closed_form(tmp_path, d, v, a, expected) -> None:
+    b = lower_bound(rail_dynamics(tmp_path, d, v, a, None), 1000)
+    assert b.joint_methods == {"rail": "closed_form"}
+    # The net travel comes from the IK, exact to its 1e-12 m tolerance.
+    assert b.joint_times["rail"] == pytest.approx(expected, rel=1e-10)
+    assert b.t_f >= b.joint_times["rail"]
+    # The TOPP-RA relaxation of the same (v, a) limits converges to the same time; on this
+    # grid it may exceed it by its O(Δγ) discretisation error only.
+    assert b.t_f == pytest.approx(expected, rel=1e-5)
+    assert b.uncertified == []
+
+
+def test_rail_jerk_without_acceleration_limit(tmp_path) -> None:
+    # v 1, j 10, 2 m: bang-bang jerk reaches 1 m/s in 2 sqrt(0.1) s over sqrt(0.1) m per ramp.
+    expected = 2.0 + 2 * np.sqrt(0.1)
+    # Ruckig with an acceleration limit the optimum never reaches (its peak is sqrt(v j)) is
+    # an independent reference for the missing limit.
+    assert ruckig_duration(2.0, 1.0, np.sqrt(10.0), 10.0) == pytest.approx(expected, rel=1e-12)
+    assert ruckig_duration(2.0, 1.0, 1e6, 10.0) == pytest.approx(expected, rel=1e-12)
+    b = lower_bound(rail_dynamics(tmp_path, 2.0, 1.0, None, 10.0), 1000)
+    assert b.source == "closed_form[rail]"
+    assert b.t_f == pytest.approx(expected, rel=RUCKIG_REL)
+    assert b.toppra_t_f == pytest.approx(2.0, rel=1e-5)  # speed limit alone
+
+
+@pytest.mark.parametrize(
+    ("d", "v", "j"),
+    [(0.05, 1.0, 10.0), (2.0, 1.0, 10.0), (250.0, 1.0, 10.0), (0.01, 3.0, 0.5), (7.0, 0.2, 1e4)],
+)
+def test_rest_to_rest_time_without_acceleration_limit(d, v, j) -> None:
+    t, method = rest_to_rest_time(d, v, None, j)
+    assert method == "closed_form"
+    # Ruckig with a non-binding acceleration limit: sqrt(v j) is the optimum's peak.
+    reference = ruckig_duration(d, v, 1.01 * np.sqrt(v * j), j)
+    assert t == pytest.approx(reference, rel=RUCKIG_REL)
+    assert t <= reference * (1 + RUCKIG_REL)
+
+
+def test_rest_to_rest_time_edge_cases(monkeypatch) -> None:
+    assert rest_to_rest_time(0.0, 1.0, 2.0, 10.0) == (0.0, "closed_form")
+    assert rest_to_rest_time(-2.0, 1.0, 2.0, 10.0)[0] == pytest.approx(2.7, rel=RUCKIG_REL)
+    assert rest_to_rest_time(2.0, 1.0, np.inf, None) == (2.0, "closed_form")
+    with pytest.raises(ValueError, match="positive"):
+        rest_to_rest_time(1.0, 1.0, 0.0, 10.0)
+
+    # Should Ruckig fail, the time without the jerk limit is returned: weaker, still below.
+    class Broken:
+        def __init__(self, *args) -> None:
+            pass
+
+        def calculate(self, *args) -> None:
+            raise RuntimeError("no trajectory")
+
+    monkeypatch.setattr(ruckig, "Ruckig", Broken)
+    assert rest_to_rest_time(2.0, 1.0, 2.0, 10.0) == (2.5, "closed_form")
+
+
+def test_scara_bound_unchanged_by_the_joint_times(
+    scara_yaml: dict, scara_jp, scara_bound: BoundResult
+) -> None:
+    b = scara_bound
+    assert b.t_f == pytest.approx(SCARA_TOPPRA_T_F, rel=1e-5)
+    assert b.source == "toppra" and b.toppra_t_f == b.t_f
+    # No acceleration or jerk limits: each joint alone needs |Δq| / v̄ (limits from the YAML;
+    # the drives' motor speed limits, 5.59 and 3.59 rad/s at the joint, are higher).
+    for name in ("shoulder", "elbow"):
+        k = list(scara_yaml["joints"]).index(name)
+        travel = abs(scara_jp.q[-1, k] - scara_jp.q[0, k])
+        expected = travel / scara_yaml["joints"][name]["velocity_limit"]
+        assert b.joint_times[name] == pytest.approx(expected, rel=1e-12)
+        assert b.joint_methods[name] == "closed_form"
+        assert b.joint_times[name] < b.t_f
+    assert "jerk[shoulder]" not in b.uncertified
+    for kind in ("current_rate", "rms_current"):
+        for joint in ("shoulder", "elbow"):
+            assert f"{kind}[{joint}]" in b.uncertified
+    assert "from toppra" in b.summary()

@@ -28,16 +28,19 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import DATA
+from conftest import DATA, FD6, FD6_OFFSETS
+from scipy.integrate import Radau, solve_ivp
+from scipy.interpolate import PPoly
 from test_bound import optimised_scara_plan
 
 from planner.dynamics import PathDynamics, build_path_dynamics
 from planner.errors import SolverError
+from planner.friction import Contact, JointFriction
 from planner.kinematics import solve_joint_path
 from planner.paths import make_path
 from planner.result import Plan
 from planner.robot import Robot, load_robot
-from planner.simulate import SimulationResult, simulate
+from planner.simulate import ArmModel, LapackRadau, PiecewiseCubic, SimulationResult, simulate
 from planner.timing import BSplineTiming
 
 JOINT_BOUND = 1e-6  # rad, see the module docstring
@@ -152,3 +155,142 @@ def test_drives_without_inductance_have_algebraic_currents(
     res = simulate(hand_plan(robot, dyn, 8.3))
     check_close(res)
     assert res.max_current_deviation < 1e-5 * np.abs(res.current_plan).max()
+
+
+# --- the right-hand side's exact Jacobian ------------------------------------------------------
+
+
+def mixed_scara(scara: Robot) -> Robot:
+    """The SCARA with an algebraic current at the shoulder (L = 0) and no drive at the elbow."""
+    shoulder, elbow = scara.joints
+    shoulder = dataclasses.replace(
+        shoulder, drive=dataclasses.replace(shoulder.drive, inductance=0.0)
+    )
+    return dataclasses.replace(scara, joints=[shoulder, dataclasses.replace(elbow, drive=None)])
+
+
+def mixed_ur5(ur5: Robot, scara: Robot) -> Robot:
+    """The UR5 given friction, a pen contact in 3-D and every kind of joint actuation.
+
+    Joints 0–2 get the SCARA's shoulder drive (current states), joint 3 the same drive without
+    inductance (an algebraic current), joints 4–5 none (planned torque).
+    """
+    drive = scara.joints[0].drive
+    kinds = [drive, drive, drive, dataclasses.replace(drive, inductance=0.0), None, None]
+    joints = [
+        dataclasses.replace(j, friction=JointFriction(0.5, 0.05, 0.01), drive=d)
+        for j, d in zip(ur5.joints, kinds, strict=True)
+    ]
+    return dataclasses.replace(ur5, joints=joints, contact=Contact(0.2, 0.1, 1e-3))
+
+
+def driven_slider(scara: Robot) -> Robot:
+    """The one-joint prismatic slider given friction, a contact and the SCARA's shoulder drive.
+
+    With one joint Pinocchio returns flat 6-vectors for the frame Jacobian and its derivatives.
+    """
+    slider = load_robot(DATA / "slider.yaml")
+    rail = dataclasses.replace(
+        slider.joints[0], friction=JointFriction(0.5, 0.05, 0.01), drive=scara.joints[0].drive
+    )
+    return dataclasses.replace(slider, joints=[rail], contact=Contact(0.2, 0.1, 1e-3))
+
+
+def fd_jacobian(f: Any, y: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """6th-order central differences of f at y, column j with step h[j]."""
+    columns = []
+    for j in range(y.size):
+        e = np.zeros(y.size)
+        e[j] = h[j]
+        columns.append(sum(c * f(y + o * e) for c, o in zip(FD6, FD6_OFFSETS, strict=True)))
+    return np.array(columns).T / h
+
+
+def random_states(arm: ArmModel, rng: np.random.Generator, count: int) -> list[np.ndarray]:
+    """Random states [q, q̇, I] across the joint ranges.
+
+    Some joints (and in the last state the whole arm, so the tool too) move slower than the
+    friction's and the contact's smoothing speeds, where the tanh and the sqrt bend most.
+    """
+    robot = arm.robot
+    lower = np.array([max(j.lower, -3.0) for j in robot.joints])
+    upper = np.array([min(j.upper, 3.0) for j in robot.joints])
+    states = []
+    for k in range(count):
+        q = rng.uniform(lower, upper)
+        qd = rng.uniform(-2.0, 2.0, robot.nq) * rng.choice([1.0, 1e-2, 1e-3], robot.nq)
+        if k == count - 1:
+            qd *= 1e-3  # rad/s: tool speed ~1e-4 m/s, below ε_v = 1e-3 m/s
+        current = rng.uniform(-1.0, 1.0, arm.states.size)
+        states.append(np.concatenate([q, qd, current]))
+    return states
+
+
+@pytest.mark.parametrize("case", ["scara", "mixed_scara", "mixed_ur5", "driven_slider"])
+def test_exact_jacobian_matches_finite_differences(case: str, scara: Robot, ur5: Robot) -> None:
+    # ∂q̈/∂(q, q̇) from Pinocchio's ABA derivatives, M⁻¹ times the chain rule through the
+    # friction, contact and drive torques, and the circuits' rows. Steps: 1e-3 in q (rad) and
+    # I (A), 1e-4 rad/s in q̇ (ε/100 for the friction's tanh); the 6th-order stencil's
+    # truncation is then far below 1e-8 relative, and its rounding (≈ 1e-16 |f| / h) is what
+    # the absolute floor, 1e-7 of each row's largest entry, allows for. Dropping any one term
+    # of the chain rule (the contact's H, say) breaks the check.
+    builders = {
+        "scara": lambda: scara,
+        "mixed_scara": lambda: mixed_scara(scara),
+        "mixed_ur5": lambda: mixed_ur5(ur5, scara),
+        "driven_slider": lambda: driven_slider(scara),
+    }
+    robot = builders[case]()
+    rng = np.random.default_rng(6)
+    u0 = rng.uniform(-20.0, 20.0, robot.nq)  # V
+    t0 = rng.uniform(-2.0, 2.0, robot.nq)  # N m, for joints without a drive
+    arm = ArmModel(robot, lambda t: u0, lambda t: t0)
+    n = robot.nq
+    h = np.full(arm.size, 1e-3)
+    h[n : 2 * n] = 1e-4
+    for y in random_states(arm, rng, 4):
+        jac = arm.jac(0.5, y)
+        fd = fd_jacobian(lambda z: arm.rhs(0.5, z), y, h)
+        floor = 1e-7 * np.abs(jac).max(axis=1, keepdims=True)
+        assert np.all(np.abs(jac - fd) <= 1e-5 * np.abs(jac) + floor), (case, jac - fd)
+
+
+def test_resistive_derivatives_match_finite_differences(ur5: Robot, scara: Robot) -> None:
+    # The friction and contact torque alone, so that the contact's small terms are not
+    # hidden behind the arm's inertia in the Jacobian's rows.
+    arm = ArmModel(mixed_ur5(ur5, scara), lambda t: np.zeros(6), lambda t: np.zeros(6))
+    n = arm.nq
+    for y in random_states(arm, np.random.default_rng(7), 4):
+        q, qd = y[:n], y[n : 2 * n]
+        tau, d_q, d_qd = arm.resistive_derivatives(q, qd)
+        np.testing.assert_allclose(tau, arm.resistive(q, qd), rtol=1e-14, atol=1e-15)
+        fd_q = fd_jacobian(lambda z, qd=qd: arm.resistive(z, qd), q, np.full(n, 1e-3))
+        fd_qd = fd_jacobian(lambda z, q=q: arm.resistive(q, z), qd, np.full(n, 1e-4))
+        for exact, fd in ((d_q, fd_q), (d_qd, fd_qd)):
+            floor = 1e-9 * np.abs(exact).max()
+            assert np.all(np.abs(exact - fd) <= 1e-6 * np.abs(exact) + floor), exact - fd
+
+
+def test_piecewise_cubic_matches_ppoly() -> None:
+    rng = np.random.default_rng(3)
+    x = np.cumsum(rng.uniform(0.1, 1.0, 41))
+    c = rng.normal(size=(4, 40, 3))
+    fast, ref = PiecewiseCubic(c, x), PPoly(c, x)
+    # Inside, on the breakpoints and beyond both ends (the end pieces extrapolate).
+    ts = np.concatenate([rng.uniform(x[0] - 1, x[-1] + 1, 200), x])
+    for t in ts:
+        np.testing.assert_allclose(fast(float(t)), ref(t), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fast(np.float64(ts[0])), ref(ts[0]), rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(fast(ts), ref(ts))
+
+
+def test_lapack_radau_is_scipys_radau(scara: Robot) -> None:
+    # Only the LU calls are rerouted: the same LAPACK routines, so the same steps and values.
+    arm = ArmModel(scara, lambda t: np.array([5.0, -3.0]))
+    y0 = np.concatenate([scara.initial_configuration, np.zeros(2), np.zeros(arm.states.size)])
+    kw = {"rtol": 1e-8, "atol": 1e-10, "jac": arm.jac}
+    ref = solve_ivp(arm.rhs, (0.0, 0.05), y0, method=Radau, **kw)
+    fast = solve_ivp(arm.rhs, (0.0, 0.05), y0, method=LapackRadau, **kw)
+    assert ref.status == fast.status == 0
+    assert (ref.nfev, ref.njev, ref.nlu) == (fast.nfev, fast.njev, fast.nlu)
+    np.testing.assert_allclose(fast.y, ref.y, rtol=1e-12, atol=1e-15)

@@ -100,7 +100,7 @@ def test_voltages_from_the_papers_model(scara_plan, scara):
     rng = np.random.default_rng(7)
     times = rng.uniform(0.05, scara_plan.t_f - 0.05, 40)
     traj = scara_plan.sample_at(times)
-    hT = 1e-3
+    hT = 2e-4  # short knot spans near switches: keep the stencil's O(h²) error small
     for i, t in enumerate(times):
         T, qd = _paper_torque(scara, t, scara_plan)
         Tp, _ = _paper_torque(scara, t + hT, scara_plan)
@@ -123,7 +123,7 @@ def test_every_limit_holds_on_a_dense_grid_by_the_papers_model(scara_plan, scara
     # differences, the drive equations; on 2000 instants (about 6x the plan's samples). Before
     # t = 0 and after t_f the arm rests (timing_at holds γ there), so stencils may cross the ends.
     times = np.linspace(0.0, scara_plan.t_f, 2000)
-    hT = 1e-3
+    hT = 2e-4  # short knot spans near switches: keep the stencil's O(h²) error small
     nk = np.array([j.drive.gear_ratio * j.drive.torque_constant for j in scara.joints])
     current, current_rate, voltage, speed = (np.empty((times.size, 2)) for _ in range(4))
     for i, t in enumerate(times):
@@ -228,12 +228,15 @@ def test_tool_motion_is_forward_kinematics_of_q(scara_plan):
         urdf.update_cfg(dict(zip(traj.joint_names, traj.q[k], strict=True)))
         np.testing.assert_allclose(traj.ee[k], urdf.get_transform("pen_tip")[:3, 3], atol=1e-12)
     # Velocity, acceleration and jerk against fourth-order central differences of the position
-    # in time, at knot-span midpoints (the timing is a polynomial across each stencil).
-    # Measured errors: 3e-9 m/s, 5e-7 m/s², 2e-5 m/s³ (jerk peaks ~21 m/s³).
-    h = 2e-3
-    spans = scara_plan.timing.n_ctrl - scara_plan.timing.degree
-    for i in range(2, spans - 2, max(1, spans // 7)):
-        tk = (i + 0.5) / spans * scara_plan.t_f
+    # in time, at the midpoints of knot spans wider than the stencil (the timing is a
+    # polynomial across each stencil). Short spans near switches make the timing's higher
+    # derivatives large, so the stencil is narrow.
+    h = 1e-3
+    br = scara_plan.timing.breakpoints() * scara_plan.t_f
+    wide = np.flatnonzero(np.diff(br) > 8 * h)
+    assert wide.size >= 5
+    for i in wide[:: max(1, wide.size // 7)]:
+        tk = 0.5 * (br[i] + br[i + 1])
         f = scara_plan.sample_at(tk + h * np.arange(-3, 4)).ee
         mid = scara_plan.sample_at(np.array([tk]))
         vel = (-f[5] + 8 * f[4] - 8 * f[2] + f[1]) / (12 * h)
