@@ -282,6 +282,7 @@ def build_problem(
     report: Any = None,
     backoff: float = 0.0,
     t_ref: float | None = None,
+    tighten: np.ndarray | None = None,
 ) -> Problem:
     """Build the NLP for a timing family and a set of constraint samples.
 
@@ -296,6 +297,9 @@ def build_problem(
             small overshoots between samples stay within the true limits.
         t_ref: Scale of t_f (s): the expected final time (default: the geometric mean of
             the bounds).
+        tighten: Extra relative tightening per pointwise limit and sample, (limits, K), on
+            top of ``backoff``: where a limit peaks above its bound between two samples, the
+            nearest sample is held that much lower instead of adding a sample next to it.
 
     Returns:
         The problem.
@@ -325,7 +329,9 @@ def build_problem(
     rows.add(ca.vec(lifted_hat - gam_k / ca.DM(scales.lifted)), 0.0, 0.0,
              [("lifting", k) for k in range(K) for _ in range(4)])
     tight = 1.0 - backoff
-    rows.add(ca.vec(lim_vals), -tight, tight, [(lim.name, k) for k in range(K) for lim in limits])
+    per_row = tight - (0.0 if tighten is None else np.asarray(tighten, dtype=float).T.ravel())
+    rows.add(ca.vec(lim_vals), -per_row, per_row,
+             [(lim.name, k) for k in range(K) for lim in limits])
     if R:
         # Running trapezoid sum E_k = E_{k-1} + w_k I_k²/Ī²; E_K <= 1 is the RMS limit.
         prev = ca.horzcat(ca.MX.zeros(R, 1), running[:, :-1])

@@ -31,6 +31,21 @@ METHODS = ["bspline", "paper"]
 Progress = Callable[[str, dict[str, Any]], None]
 #: IPOPT statuses that mean a (locally) optimal point was found.
 SUCCESS = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
+#: IPOPT options of a re-solve from the primal-dual solution of the same problem with other
+#: bounds (the dense check's tightened samples): start near the end of the barrier path.
+DUAL_WARM_START = {
+    "warm_start_init_point": "yes",
+    "mu_init": 1e-6,
+    "warm_start_bound_push": 1e-9,
+    "warm_start_slack_bound_push": 1e-9,
+    "warm_start_mult_bound_push": 1e-9,
+}
+#: IPOPT options of a re-solve started from a nearby optimum (see REFINE_IPOPT).
+WARM_IPOPT = {"bound_push": 1e-8, "bound_frac": 1e-8}
+#: IPOPT options of the refinement's warm-started solves: the start is the previous optimum
+#: (feasible, on its active bounds), which IPOPT's default bound push would move by 1 % of
+#: each variable's range; and an iteration cap, since a round that stalls is dropped anyway.
+REFINE_IPOPT = {"bound_push": 1e-8, "bound_frac": 1e-8, "max_iter": 300}
 
 
 @dataclass
@@ -267,6 +282,35 @@ def _new_samples(tau: np.ndarray, excess: np.ndarray, per_run: int = 2) -> np.nd
     return np.array(out)
 
 
+#: Relative margin the dense check keeps inside every limit: the optimiser's interpolated
+#: tables differ from the verification's direct model by about this much near sharp peaks.
+CHECK_MARGIN = 2e-5
+
+
+def tighten_at_peaks(
+    samples: np.ndarray, tau: np.ndarray, lim: np.ndarray, tolerance: float
+) -> np.ndarray:
+    """Per limit and sample, how much lower to hold the samples around each excess peak.
+
+    For every run of the dense grid where a limit exceeds its bound by more than
+    ``tolerance``, the two samples around the run's peak get the peak's excess.
+
+    Returns:
+        (limits, samples) relative tightenings (>= 0).
+    """
+    out = np.zeros((lim.shape[0], samples.size))
+    excess = np.abs(lim) - 1.0
+    for i in range(lim.shape[0]):
+        bad = np.flatnonzero(excess[i] > tolerance)
+        if bad.size == 0:
+            continue
+        for run in np.split(bad, np.flatnonzero(np.diff(bad) > 1) + 1):
+            p = run[np.argmax(excess[i, run])]
+            k = int(np.clip(np.searchsorted(samples, tau[p]), 1, samples.size - 1))
+            out[i, k - 1 : k + 1] = np.maximum(out[i, k - 1 : k + 1], excess[i, p])
+    return out
+
+
 def _limit_results(
     problem: Problem, x: np.ndarray, t_f: float, tau: np.ndarray, lim: np.ndarray, rms: np.ndarray
 ) -> list[LimitResult]:
@@ -300,6 +344,7 @@ class _Solved:
     problem: Problem
     lam_g: np.ndarray
     lam_x: np.ndarray
+    w: np.ndarray
 
 
 def _solve(
@@ -312,13 +357,17 @@ def _solve(
     progress: Progress | None,
     backoff: float = 0.0,
     ipopt: dict[str, Any] | None = None,
+    tighten: np.ndarray | None = None,
+    duals: _Solved | None = None,
 ) -> _Solved:
     """Build and solve one problem; raise SolverError if IPOPT does not converge.
 
-    ``ipopt`` options go under the user's (PlanOptions.ipopt wins).
+    ``ipopt`` options go under the user's (PlanOptions.ipopt wins). ``duals``, a solution of
+    a problem with the same rows and unknowns (only bounds changed), starts IPOPT from its
+    primal-dual point near the end of the barrier path (DUAL_WARM_START).
     """
     report = None if progress is None else (lambda info: progress("solve", info))
-    ipopt = {**(ipopt or {}), **opts.ipopt}
+    ipopt = {**(ipopt or {}), **(DUAL_WARM_START if duals is not None else {}), **opts.ipopt}
     bad_keys = [k for k in ipopt if not isinstance(k, str)]
     if bad_keys:
         raise ConfigError(
@@ -331,7 +380,7 @@ def _solve(
     try:
         problem = build_problem(
             dyn, timing, tau, ipopt=ipopt, t_f_bounds=t_f_bounds, report=report, backoff=backoff,
-            t_ref=float(t_f0),
+            t_ref=float(t_f0), tighten=tighten,
         )
     except RuntimeError as exc:
         text = str(exc)
@@ -348,6 +397,8 @@ def _solve(
             "value against IPOPT's option list (https://coin-or.github.io/Ipopt/OPTIONS.html)"
         ) from exc
     args: dict[str, Any] = {"x0": problem.initial_point(x0, t_f0)}
+    if duals is not None:
+        args.update(x0=duals.w, lam_g0=duals.lam_g, lam_x0=duals.lam_x)
     start = time.perf_counter()
     try:
         sol = problem.solver(
@@ -379,7 +430,7 @@ def _solve(
         )
     return _Solved(x, t_f, status, int(stats.get("iter_count", 0)), problem.build_time_s,
                    solve_time, problem, np.array(sol["lam_g"]).ravel(),
-                   np.array(sol["lam_x"]).ravel())
+                   np.array(sol["lam_x"]).ravel(), w)
 
 
 def initial_time(
@@ -419,47 +470,64 @@ def _check_and_fix(
     solved: _Solved,
     opts: PlanOptions,
     progress: Progress | None,
-    make_tau: Callable[[np.ndarray | None], np.ndarray],
+    make_tau: Callable[[np.ndarray | None], np.ndarray] | None = None,
 ) -> tuple[_Solved, list[LimitResult], dict[str, float]]:
-    """Dense-grid check; add samples where limits are exceeded and re-solve until clean.
+    """Dense-grid check; where a limit is exceeded between samples, fix it and re-solve.
 
-    New samples go to each local maximum of the excess (``make_tau(all new samples)``).
-    Once the excess is small (the
-    overshoot between samples of a smooth profile), the sampled limits are also tightened by
-    twice the excess seen, which costs a relative 1e-5 or so of t_f and ends the chase of
-    ever smaller peaks between samples.
+    Two ways to fix: with ``make_tau``, new samples go to each local maximum of the excess
+    (``make_tau(all new samples)``; the paper's method, whose m samples stay as the paper
+    has them). Without, the samples stay and the two around each peak are held lower by the
+    peak's excess (tighten_at_peaks): the problem keeps its size and its rows stay distinct,
+    so the warm re-solve is short. Once the excess is small (the overshoot between samples
+    of a smooth profile), every sampled limit is also tightened by twice the excess seen,
+    which costs a relative 1e-5 or so of t_f and ends the chase of ever smaller peaks. The
+    check holds every limit CHECK_MARGIN inside its bound, so the first solution, which rides
+    its limits at the samples, is always re-solved once.
 
     Returns:
         The final solve, its limits on the dense grid, and the re-solves' totals
         (``iterations``, ``build`` and ``solve`` times in s).
     """
     extra = np.zeros(0)
-    backoff = 0.0
+    backoff = CHECK_MARGIN
+    target = 1.0 - CHECK_MARGIN
+    tighten = np.zeros((len(solved.problem.limits), solved.problem.tau.size))
     totals = {"iterations": 0, "build": 0.0, "solve": 0.0}
     for round_ in range(opts.max_check_rounds + 1):
         problem = solved.problem
         tau, lim, rms = dense_check(problem, solved.x, solved.t_f, opts.check_factor)
+        lim = lim / target  # the check holds every limit CHECK_MARGIN inside its bound
         excess = np.max(np.abs(lim), axis=0) - 1.0
         rms_excess = np.sqrt(np.maximum(rms, 0.0)) - 1.0
         worst = max(float(excess.max()), float(rms_excess.max(initial=-1.0)))
         if progress:
             progress("verify", {"round": round_, "excess": worst, "samples": problem.tau.size})
         if worst <= opts.feasibility_tolerance:
-            return solved, _limit_results(problem, solved.x, solved.t_f, tau, lim, rms), totals
+            limits = _limit_results(problem, solved.x, solved.t_f, tau, lim * target, rms)
+            return solved, limits, totals
         if round_ == opts.max_check_rounds:
             break
-        new = _new_samples(tau, excess - opts.feasibility_tolerance)
+        samples = problem.tau
         if rms_excess.max(initial=-1.0) > opts.feasibility_tolerance:
             # The RMS quadrature is too coarse: halve every sample interval.
             mids = 0.5 * (problem.tau[:-1] + problem.tau[1:])
-            new = np.concatenate([new, mids])
-        extra = np.concatenate([extra, new])
+            extra = np.concatenate([extra, mids])
+            samples = np.unique(np.concatenate([samples, mids]))
+            tighten = np.zeros((len(problem.limits), samples.size))
+        if make_tau is not None:
+            extra = np.concatenate([extra, _new_samples(tau, excess - opts.feasibility_tolerance)])
+            samples = make_tau(extra)
+            tighten = None
+        else:
+            tighten += tighten_at_peaks(samples, tau, lim, opts.feasibility_tolerance)
         if round_ >= 1 and worst < 1e-4:
-            backoff = max(backoff, 2.0 * worst)
-        log.info("dense check: excess %.3g; adding %d samples, backoff %.2g", worst, new.size,
+            backoff = max(backoff, CHECK_MARGIN + 2.0 * worst)
+        log.info("dense check: excess %.3g; %d samples, backoff %.2g", worst, samples.size,
                  backoff)
-        solved = _solve(dyn, problem.timing, make_tau(extra), solved.x, solved.t_f, opts, progress,
-                        backoff, ipopt=WARM_IPOPT)
+        same = samples is problem.tau  # only bounds change: the duals carry over
+        solved = _solve(dyn, problem.timing, samples, solved.x, solved.t_f, opts, progress,
+                        backoff, ipopt=WARM_IPOPT, tighten=tighten,
+                        duals=solved if same else None)
         totals["iterations"] += solved.iterations
         totals["build"] += solved.build_time_s
         totals["solve"] += solved.solve_time_s
@@ -472,12 +540,6 @@ def _check_and_fix(
     )
 
 
-#: IPOPT options of a re-solve started from a nearby optimum (see REFINE_IPOPT).
-WARM_IPOPT = {"bound_push": 1e-8, "bound_frac": 1e-8}
-#: IPOPT options of the refinement's warm-started solves: the start is the previous optimum
-#: (feasible, on its active bounds), which IPOPT's default bound push would move by 1 % of
-#: each variable's range; and an iteration cap, since a round that stalls is dropped anyway.
-REFINE_IPOPT = {"bound_push": 1e-8, "bound_frac": 1e-8, "max_iter": 300}
 #: Share of the plan's time lost against the bound's profile whose spans are split per round.
 LOSS_SHARE = 0.5
 #: Pointwise limit kinds the bound's TOPP-RA profile does not model.
@@ -612,12 +674,8 @@ def _plan_bspline(
     first_error: SolverError | None = None
     for i, best in enumerate(candidates):
         best_timing = best.problem.timing
-
-        def make_tau(extra: np.ndarray | None, base: np.ndarray = best.problem.tau) -> np.ndarray:
-            return np.unique(np.concatenate([base, extra if extra is not None else []]))
-
         try:
-            final, limits, more = _check_and_fix(dyn, best, opts, progress, make_tau)
+            final, limits, more = _check_and_fix(dyn, best, opts, progress)
         except SolverError as exc:
             result: Plan | SolverError = exc
         else:

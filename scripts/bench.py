@@ -1,21 +1,19 @@
 """Benchmarks of the planner, measured in one process: ``python scripts/bench.py``.
 
-Measures, with ``--repeat`` repetitions (default 3) and reporting medians:
+A thin driver: every number comes from calling the package (``planner.plan`` with a progress
+callback that timestamps its stages) or a peer library on the same input. It measures
 
-1. Tabulation (issue 3): inverse kinematics (``solve_joint_path``) and dynamics tables
-   (``build_path_dynamics``) along each robot's path, separately and in total.
-2. Solve speed (issue 4), SCARA: single B-spline solves at the refinement's sizes, from a cold
-   start and warm (primal transfer, as ``plan()`` refines); the full default ``plan()`` with
-   its phases; the paper method at smaller m.
-3. Peer comparison (issue 6): ``planner.bound.lower_bound`` (TOPP-RA) against ``plan()`` and
-   single solves as a wall-time ratio, and the gaps t_f / bound − 1.
-4. The same on a 6-DoF arm (robots/ur5.yaml).
-5. Memory: the tracemalloc peak of one SCARA ``plan()`` and the process's max RSS.
+1. the full default ``plan()`` on the SCARA, the UR5, the Panda and a long rail move, phase by
+   phase, against toppra's plain second-order solve on the same joint path (and, for the rail,
+   Ruckig's exact 1-DoF optimum);
+2. rail moves of growing length against Ruckig;
+3. the SCARA's cost growth with the path (spiral length, a line, an arc) and the node count;
+4. peak memory (tracemalloc of one SCARA ``plan()``, max RSS after each section);
 
-Then it writes BENCHMARKS.md (``--out``) with the machine, the load, the tables and a short
-reading, so that the numbers in the file always come from a run. ``--quick`` is a smoke run
-(one repetition, small sizes); it prints the report instead of writing the file unless
-``--out`` is given.
+and writes BENCHMARKS.md (``--out``) with the machine, the load, one table per measurement and
+a short reading generated from the numbers. ``--repeat N`` repetitions (default 3) give
+medians; a case whose first run exceeds 60 s, or fails, runs once. ``--quick`` is a smoke run
+(fewer cases, one repetition) that prints the report unless ``--out`` is given.
 """
 
 from __future__ import annotations
@@ -32,41 +30,43 @@ import shlex
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 import tracemalloc
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, ClassVar
 
 import numpy as np
+import pinocchio as pin
+import ruckig
+import toppra
+import toppra.algorithm
+import toppra.constraint
+import yaml
 
-from planner import Robot, load_robot
-from planner.bound import BoundResult, lower_bound
-from planner.dynamics import PathDynamics, build_path_dynamics
-from planner.errors import SolverError
-from planner.kinematics import IKOptions, solve_joint_path
-from planner.paths import Path as ToolPath
-from planner.problem import IPOPT_DEFAULTS, build_problem
-from planner.result import Plan
-from planner.solve import (
-    PAPER_COARSE_INTERVALS,
-    PlanOptions,
-    bspline_samples,
-    default_path,
-    initial_time,
-    plan,
-)
-from planner.timing import BSplineTiming
+import planner
+from planner.bound import TablePath, profile_time
+from planner.solve import default_path
 
 log = logging.getLogger("bench")
 ROOT = Path(__file__).resolve().parent.parent
-T = TypeVar("T")
 
 #: Versions reported in the machine table (distribution names).
-PACKAGES = ["numpy", "scipy", "casadi", "pin", "toppra"]
-#: A measurement whose first run takes longer than this is not repeated (keeps the run short).
-REPEAT_BUDGET_S = 90.0
+PACKAGES = ["numpy", "scipy", "casadi", "pin", "toppra", "ruckig"]
+#: A case whose first run takes longer than this (s) is not repeated.
+LONG_CASE_S = 60.0
+#: Rail limits: velocity m/s, acceleration m/s², jerk m/s³.
+RAIL_V, RAIL_A, RAIL_J = 1.0, 2.0, 10.0
+#: toppra's grid for the peer solve.
+TOPPRA_GRID = 1000
+#: toppra's acceleration bound standing in for "none" when only some joints have one.
+NO_ACCEL = 1e12
+#: Ruckig calculate() calls per timed batch, and batches (the median batch mean is reported).
+RUCKIG_CALLS, RUCKIG_BATCHES = 1000, 5
+#: Phases of plan(), in order; optimisation is refinement + dense check.
+PHASES = ("tabulation", "bound", "optimisation", "verification", "simulation", "other")
 
 
 # --------------------------------------------------------------------------------------------
@@ -75,13 +75,7 @@ REPEAT_BUDGET_S = 90.0
 
 @dataclass
 class Runs:
-    """Repeated runs of one measurement.
-
-    Attributes:
-        wall: Wall time of each run (s).
-        cpu: Process CPU time of each run, user + system, all threads (s).
-        values: What each run returned.
-    """
+    """Repeated runs of one measurement: wall and CPU time (s) and what each run returned."""
 
     wall: list[float] = field(default_factory=list)
     cpu: list[float] = field(default_factory=list)
@@ -102,9 +96,9 @@ class Runs:
         """Median CPU time (s)."""
         return statistics.median(self.cpu)
 
-    def median(self, key: Callable[[Any], float]) -> float:
-        """Median of key(value) over the runs (NaN values ignored; NaN if none)."""
-        vals = [float(key(v)) for v in self.values]
+    def median(self, key: Callable[[Any], float | None]) -> float:
+        """Median of key(value) over the runs, None and NaN ignored (NaN if none left)."""
+        vals = [float(v) for v in map(key, self.values) if v is not None]
         vals = [v for v in vals if np.isfinite(v)]
         return statistics.median(vals) if vals else float("nan")
 
@@ -114,17 +108,9 @@ class Runs:
         return self.values[-1]
 
 
-def measure(fn: Callable[[], T], repeat: int, label: str) -> Runs:
-    """Run fn `repeat` times (once only if the first run exceeds REPEAT_BUDGET_S).
-
-    Args:
-        fn: The measurement; its return value is kept.
-        repeat: Number of runs.
-        label: Name for the log.
-
-    Returns:
-        The runs.
-    """
+def measure(fn: Callable[[], Any], repeat: int, label: str,
+            stop: Callable[[Any], bool] = lambda _: False) -> Runs:
+    """Run fn up to `repeat` times; once only if the first run exceeds LONG_CASE_S or stop()."""
     runs = Runs()
     for i in range(repeat):
         cpu0, wall0 = time.process_time(), time.perf_counter()
@@ -132,9 +118,8 @@ def measure(fn: Callable[[], T], repeat: int, label: str) -> Runs:
         runs.wall.append(time.perf_counter() - wall0)
         runs.cpu.append(time.process_time() - cpu0)
         runs.values.append(value)
-        log.info("%s: run %d/%d %.3f s", label, i + 1, repeat, runs.wall[-1])
-        if runs.wall[0] > REPEAT_BUDGET_S:
-            log.info("%s: first run over %.0f s; not repeated", label, REPEAT_BUDGET_S)
+        log.info("%s: run %d/%d %.2f s", label, i + 1, repeat, runs.wall[-1])
+        if runs.wall[0] > LONG_CASE_S or stop(value):
             break
     return runs
 
@@ -162,291 +147,270 @@ def max_rss_mib() -> float:
 
 
 # --------------------------------------------------------------------------------------------
-# 1. Tabulation
+# plan() with its stages timed
 
 
-@dataclass
-class Tabulation:
-    """One tabulation run: IK and dynamics tables timed separately."""
+class StageClock:
+    """plan()'s progress callback: timestamps every stage report except the per-iterate ones.
 
-    ik_s: float
-    dynamics_s: float
-    dynamics: PathDynamics
-
-    @property
-    def total_s(self) -> float:
-        """IK + dynamics (s)."""
-        return self.ik_s + self.dynamics_s
-
-
-def tabulate_once(robot: Robot, path: ToolPath, nodes: int) -> Tabulation:
-    """Joint path by IK, then the dynamics tables, each timed."""
-    t0 = time.perf_counter()
-    jp = solve_joint_path(robot, path, IKOptions(nodes=nodes))
-    t1 = time.perf_counter()
-    dyn = build_path_dynamics(robot, jp)
-    return Tabulation(t1 - t0, time.perf_counter() - t1, dyn)
-
-
-# --------------------------------------------------------------------------------------------
-# 2. Single solves
-
-
-@dataclass
-class Solve:
-    """One B-spline solve built and run directly (build_problem + IPOPT).
-
-    Attributes:
-        control_points: B-spline control points.
-        samples: Constraint samples (bspline_samples).
-        start_s: Time to find the start (initial_time for a cold start; transfer when warm).
-        build_s: build_problem time, including CasADi's nlpsol construction (s).
-        ipopt_s: Wall time of the IPOPT call (s).
-        evals_s: Of which CasADi evaluations of f, g and their derivatives (IPOPT stats, s).
-        iterations: IPOPT iterations.
-        status: IPOPT return status.
-        t_f: Final time found (s).
-        x: The timing parameters found.
-        timing: The family.
+    The time since the previous report is charged to the reported stage: ``tabulate`` →
+    tabulation, ``bound`` → bound, ``refine`` → refinement, ``verify`` with ``round`` → dense
+    check (its evaluation and re-solves), ``verify`` with ``ok`` → verification, ``simulate``
+    → simulation; what follows the last report → other.
     """
 
-    control_points: int
-    samples: int
-    start_s: float
-    build_s: float
-    ipopt_s: float
-    evals_s: float
-    iterations: int
-    status: str
-    t_f: float
-    x: np.ndarray
-    timing: BSplineTiming
-
-    @property
-    def total_s(self) -> float:
-        """Start + build + IPOPT (s)."""
-        return self.start_s + self.build_s + self.ipopt_s
-
-
-def solve_once(
-    dyn: PathDynamics, timing: BSplineTiming, opts: PlanOptions, warm: Solve | None = None
-) -> Solve:
-    """Build and solve one B-spline problem on the default samples of its knot spans.
-
-    Cold: the family's smoothstep guess and initial_time's t_f, as plan()'s first round.
-    Warm: the coarser solution `warm` transferred exactly into this family and its t_f, as
-    plan()'s refinement does (primal only; plan() does not warm-start the duals there).
-    """
-    t0 = time.perf_counter()
-    if warm is None:
-        x0 = timing.initial_guess()
-        t_f0 = initial_time(dyn, timing, x0, opts)
-    else:
-        x0, t_f0 = warm.timing.transfer(warm.x, timing), warm.t_f
-    start_s = time.perf_counter() - t0
-    tau = bspline_samples(timing, opts.samples_per_span, None)
-    t1 = time.perf_counter()
-    problem = build_problem(dyn, timing, tau, ipopt=dict(opts.ipopt))
-    build_s = time.perf_counter() - t1
-    t2 = time.perf_counter()
-    sol = problem.solver(x0=problem.initial_point(x0, t_f0), lbx=problem.lbx, ubx=problem.ubx,
-                         lbg=problem.lbg, ubg=problem.ubg)
-    ipopt_s = time.perf_counter() - t2
-    stats = problem.solver.stats()
-    evals = sum(float(v) for k, v in stats.items() if k.startswith("t_wall_nlp_"))
-    x, t_f = problem.split(np.array(sol["x"]))
-    return Solve(timing.n_ctrl, tau.size, start_s, build_s, ipopt_s, evals,
-                 int(stats.get("iter_count", 0)), str(stats.get("return_status", "?")), t_f, x,
-                 timing)
-
-
-def refinement_chain(gamma_end: float, opts: PlanOptions) -> list[BSplineTiming]:
-    """The families plan() visits: the initial size, refined until max_control_points."""
-    chain = [BSplineTiming(gamma_end, opts.control_points, opts.degree)]
-    while True:
-        finer = chain[-1].refined()
-        if finer.n_ctrl > opts.max_control_points:
-            return chain
-        chain.append(finer)
-
-
-def warm_chain(dyn: PathDynamics, chain: list[BSplineTiming], opts: PlanOptions) -> list[Solve]:
-    """Solve the chain in order, each size warm-started from the previous one."""
-    out: list[Solve] = []
-    for timing in chain:
-        out.append(solve_once(dyn, timing, opts, out[-1] if out else None))
-    return out
-
-
-# --------------------------------------------------------------------------------------------
-# plan() with phases
-
-
-class PhaseClock:
-    """A progress callback that timestamps plan()'s stages.
-
-    It counts IPOPT iterations from the ``solve`` reports (so they are known even when a
-    solve fails). Passing any callback makes plan() install CasADi's iteration callback; its
-    cost was within the run-to-run noise when checked (< 1 s of a ~30 s SCARA plan).
-    """
+    STAGES: ClassVar[dict[str, str]] = {"tabulate": "tabulation", "bound": "bound",
+                                        "refine": "refinement", "round": "dense check",
+                                        "ok": "verification", "simulate": "simulation"}
 
     def __init__(self) -> None:
         self.start = time.perf_counter()
-        self.marks: list[tuple[str, dict[str, Any], float]] = []
-        self.reports = 0
-        self.solves = 0
-        self.end = float("nan")
+        self.events: list[tuple[str, float]] = []
 
     def __call__(self, stage: str, info: dict[str, Any]) -> None:
-        """Record a stage event."""
+        """Record a stage report (``solve`` reports, one per IPOPT iterate, are skipped)."""
         if stage == "solve":
-            # One report per IPOPT iterate, numbered from 1 in each new problem; IPOPT reports
-            # its starting point too (iteration 0), hence one more report than iterations.
-            self.reports += 1
-            self.solves += info.get("iteration") == 1
             return
-        self.marks.append((stage, dict(info), time.perf_counter()))
+        if stage == "verify":
+            stage = "ok" if "ok" in info else "round"
+        self.events.append((stage, time.perf_counter()))
 
-    @property
-    def iterations(self) -> int:
-        """IPOPT iterations over all solves so far."""
-        return self.reports - self.solves
-
-    def finish(self) -> None:
-        """Mark the return of plan()."""
-        self.end = time.perf_counter()
-
-    def _last(self, stage: str, key: str | None = None) -> float | None:
-        times = [t for s, info, t in self.marks if s == stage and (key is None or key in info)]
-        return times[-1] if times else None
-
-    def phases(self) -> dict[str, float]:
-        """Seconds per phase: tabulation, refinement, dense check, verification, bound."""
-        out: dict[str, float] = {}
+    def phases(self, end: float) -> dict[str, float]:
+        """Seconds per phase (PHASES plus refinement and dense check)."""
+        out = dict.fromkeys([*PHASES, "refinement", "dense check"], 0.0)
         prev = self.start
-        tab = self._last("tabulate")
-        if tab is not None:
-            out["tabulation"] = tab - prev
-            prev = tab
-        for name, stage, key in (("refinement", "refine", None), ("dense check", "verify", "round"),
-                                 ("verification", "verify", "ok"), ("bound", "bound", None)):
-            t = self._last(stage, key)
-            if t is not None:
-                out[name] = t - prev
-                prev = t
-        out["other"] = self.end - prev
+        for stage, t in self.events:
+            out[self.STAGES.get(stage, "other")] += t - prev
+            prev = t
+        out["other"] += end - prev
+        out["optimisation"] = out["refinement"] + out["dense check"]
         return out
 
 
 @dataclass
 class PlanRun:
-    """One plan() call: its result (or failure) and phases."""
+    """One plan() call: the plan (None on failure), its phases and the error message."""
 
-    result: Plan | None
+    plan: planner.Plan | None
     phases: dict[str, float]
-    iterations: int
-    status: str
     error: str = ""
 
-    @property
-    def t_f(self) -> float:
-        """t_f (s), NaN on failure."""
-        return self.result.t_f if self.result is not None else float("nan")
 
-
-def plan_once(robot: Robot, path: ToolPath, opts: PlanOptions,
-              dynamics: PathDynamics | None = None) -> PlanRun:
-    """plan() with a phase clock; a SolverError becomes a failed run with its status."""
-    clock = PhaseClock()
+def plan_once(robot: planner.Robot, options: planner.PlanOptions) -> PlanRun:
+    """plan(robot, options, progress=StageClock) on the robot's YAML path."""
+    clock = StageClock()
     try:
-        result = plan(robot, path, replace(opts), progress=clock, dynamics=dynamics)
-    except SolverError as exc:
-        clock.finish()
-        first = str(exc).split(";")[0]
-        return PlanRun(None, clock.phases(), clock.iterations, exc.status or "error", first)
-    clock.finish()
-    if clock.iterations != result.iterations:
-        log.debug("iterations: %d counted, plan() says %d", clock.iterations, result.iterations)
-    return PlanRun(result, clock.phases(), result.iterations, result.status)
+        result = planner.plan(robot, options=options, progress=clock)
+    except planner.PlannerError as exc:
+        return PlanRun(None, clock.phases(time.perf_counter()),
+                       f"{type(exc).__name__}: {str(exc).split(';')[0]}")
+    return PlanRun(result, clock.phases(time.perf_counter()))
 
 
-def plan_runs(robot: Robot, path: ToolPath, opts: PlanOptions, repeat: int, label: str,
-              dynamics: PathDynamics | None = None) -> Runs:
-    """Repeated plan() runs; a failure is deterministic (fixed seed) and is not repeated."""
-    runs = Runs()
-    for i in range(repeat):
-        cpu0, wall0 = time.process_time(), time.perf_counter()
-        run = plan_once(robot, path, opts, dynamics)
-        runs.wall.append(time.perf_counter() - wall0)
-        runs.cpu.append(time.process_time() - cpu0)
-        runs.values.append(run)
-        log.info("%s: run %d/%d %.2f s, %s, t_f %.6g s", label, i + 1, repeat, runs.wall[-1],
-                 run.status, run.t_f)
-        if run.result is None or runs.wall[0] > REPEAT_BUDGET_S:
-            break
-    return runs
+def plan_runs(robot: planner.Robot, options: planner.PlanOptions, repeat: int,
+              label: str) -> Runs:
+    """Repeated plan() runs (a failure is deterministic and not repeated)."""
+    return measure(lambda: plan_once(robot, options), repeat, f"{label} plan()",
+                   stop=lambda run: run.plan is None)
+
+
+def n_ctrl(p: planner.Plan) -> int:
+    """Final B-spline control points of a plan."""
+    t = p.timing
+    return int(getattr(t, "n_ctrl", len(t.breakpoints()) + t.degree - 1))
+
+
+def phase(runs: Runs, name: str) -> float:
+    """Median seconds of one phase over the successful runs."""
+    return runs.median(lambda r: r.phases[name] if r.plan is not None else None)
+
+
+def ok_plan(runs: Runs) -> planner.Plan | None:
+    """The last successful run's plan, if any."""
+    done = [r.plan for r in runs.values if r.plan is not None]
+    return done[-1] if done else None
 
 
 # --------------------------------------------------------------------------------------------
-# Configuration of a run
+# Peers: toppra and Ruckig
 
 
 @dataclass
-class ArmCase:
-    """A robot and the plan() settings benchmarked on it.
+class ToppraResult:
+    """toppra's plain solve: t_f of its profile (s), return code and constraints used."""
 
-    Attributes:
-        name: Robot label.
-        config: YAML path relative to the repository.
-        settings: (label, PlanOptions) pairs for plan().
-        tab_nodes: Node counts of the tabulation benchmark.
-    """
+    t_f: float
+    code: str
+    constraints: str
 
-    name: str
-    config: str
-    settings: list[tuple[str, PlanOptions]]
-    tab_nodes: list[int]
+
+def toppra_constraints(robot: planner.Robot) -> tuple[list[Any], str]:
+    """Joint velocity, acceleration (where any joint has one) and torque constraints."""
+    joints = robot.joints
+    cons: list[Any] = [toppra.constraint.JointVelocityConstraint(
+        np.array([j.velocity_limit for j in joints]))]
+    names = ["velocity"]
+    acc = [j.acceleration_limit for j in joints]
+    if any(a is not None for a in acc):
+        cons.append(toppra.constraint.JointAccelerationConstraint(
+            np.array([NO_ACCEL if a is None else a for a in acc])))
+        names.append("acceleration")
+    model = robot.model
+    data = model.createData()
+
+    def inv_dyn(q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        return pin.rnea(model, data, q, v, a).copy()
+
+    lim = np.array([[-j.torque_limit, j.torque_limit] for j in joints])
+    cons.append(toppra.constraint.JointTorqueConstraint(inv_dyn, lim, np.zeros(len(joints))))
+    names.append("torque")
+    return cons, ", ".join(names)
+
+
+def toppra_once(robot: planner.Robot, dynamics: Any) -> ToppraResult:
+    """TOPP-RA (seidel) on the plan's joint path, rest to rest; constraints built inside."""
+    cons, names = toppra_constraints(robot)
+    grid = np.linspace(0.0, dynamics.gamma_end, TOPPRA_GRID)
+    algo = toppra.algorithm.TOPPRA(cons, TablePath(dynamics), gridpoints=grid,
+                                   solver_wrapper="seidel")
+    algo.compute_parameterization(0.0, 0.0)
+    data = algo.problem_data
+    code = getattr(data.return_code, "name", str(data.return_code))
+    sd = data.sd_vec
+    t_f = float(profile_time(grid, sd)[-1]) if sd is not None else float("nan")
+    return ToppraResult(t_f, code, names)
+
+
+@dataclass
+class RuckigResult:
+    """Ruckig's time-optimal 1-DoF rest-to-rest move: its duration and the calculate() time."""
+
+    duration: float
+    time_s: float
+
+
+def ruckig_rail(d: float) -> RuckigResult:
+    """Ruckig(1).calculate over d at the rail limits, rest to rest; the time per call (s)."""
+    inp = ruckig.InputParameter(1)
+    inp.current_position, inp.target_position = [0.0], [d]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [RAIL_V], [RAIL_A], [RAIL_J]
+    otg, traj = ruckig.Ruckig(1), ruckig.Trajectory(1)
+    means = []
+    for _ in range(RUCKIG_BATCHES):
+        t0 = time.perf_counter()
+        for _ in range(RUCKIG_CALLS):
+            result = otg.calculate(inp, traj)
+        means.append((time.perf_counter() - t0) / RUCKIG_CALLS)
+    ok = result in (ruckig.Result.Working, ruckig.Result.Finished)
+    return RuckigResult(float(traj.duration) if ok else float("nan"), statistics.median(means))
+
+
+# --------------------------------------------------------------------------------------------
+# Robots written to a temporary directory
+
+
+def rail_robot(directory: Path, d: float) -> planner.Robot:
+    """tests/data/slider.urdf with a ±1 km rail, moving d m along x at the rail limits."""
+    urdf = directory / "rail.urdf"
+    if not urdf.exists():
+        text = (ROOT / "tests" / "data" / "slider.urdf").read_text()
+        urdf.write_text(text.replace('lower="-1" upper="2"', 'lower="-1000" upper="1000"'))
+    cfg = {
+        "urdf": str(urdf),
+        "tool_frame": "tool",
+        "task": ["x"],
+        "initial_configuration": [0.0],
+        "joints": {"rail": {"velocity_limit": RAIL_V, "acceleration_limit": RAIL_A,
+                            "jerk_limit": RAIL_J}},
+        "path": {"type": "line", "start": [0.0, 0.0, 0.0], "end": [float(d), 0.0, 0.0]},
+    }
+    path = directory / f"rail_{d:g}.yaml"
+    path.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    return planner.load_robot(path)
+
+
+def scara_variant(directory: Path, name: str, path_cfg: dict[str, Any]) -> planner.Robot:
+    """robots/scara.yaml with another ``path:``, next to a symlink of robots/scara.urdf."""
+    link = directory / "scara.urdf"
+    if not link.exists():
+        link.symlink_to(ROOT / "robots" / "scara.urdf")
+    cfg = yaml.safe_load((ROOT / "robots" / "scara.yaml").read_text())
+    cfg["path"] = path_cfg
+    out = directory / f"scara_{name}.yaml"
+    out.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    return planner.load_robot(out)
+
+
+def scara_paths(quick: bool) -> tuple[list[tuple[str, dict[str, Any]]], str]:
+    """(label, path section) of the SCARA's path variants, and the label of the YAML's own."""
+    scara = planner.load_robot(ROOT / "robots" / "scara.yaml")
+    default = float(scara.path_config["gamma_end"])
+    p0 = np.asarray(scara.tool_placement(scara.initial_configuration).translation, dtype=float)
+    gammas = [1.0, default] if quick else [1.0, 2.0, default]
+    label = "spiral γ_f {:.4g} rad".format
+    out = [(label(g), {"type": "paper_spiral", "gamma_end": g}) for g in gammas]
+    # A 0.3 m line along +x and a half circle of radius 0.1 m, both starting at the tool's
+    # position at initial_configuration and staying 0.2–0.36 m from the base (reach 0.09–0.51).
+    out.append(("line 0.3 m", {"type": "line", "start": p0.tolist(),
+                               "end": (p0 + np.array([0.3, 0.0, 0.0])).tolist()}))
+    if not quick:
+        out.append(("arc r 0.1 m, π rad", {
+            "type": "arc", "center": (p0 + np.array([0.1, 0.0, 0.0])).tolist(), "radius": 0.1,
+            "start_angle": float(np.pi), "end_angle": 0.0, "normal": [0.0, 0.0, 1.0]}))
+    return out, label(default)
+
+
+# --------------------------------------------------------------------------------------------
+# Configuration and running
 
 
 @dataclass
 class Config:
-    """What one benchmark run measures."""
+    """What one run measures."""
 
-    repeat: int
     quick: bool
-    arms: list[ArmCase]
-    solve_options: PlanOptions
-    paper_samples: list[int]
-    gridpoints: int = 1000
-    memory: bool = True
+    repeat: int
+    arms: list[tuple[str, str]]
+    rail_long: float
+    rail_lengths: list[float]
+    scara_nodes: list[int]
+    toppra_runs: int
+    memory_options: planner.PlanOptions
+    memory_label: str
 
 
-def make_config(repeat: int, quick: bool, paper_samples: list[int] | None) -> Config:
+def make_config(quick: bool, repeat: int) -> Config:
     """The full run, or the --quick smoke run."""
+    arms = [("SCARA", "robots/scara.yaml"), ("UR5", "robots/ur5.yaml"),
+            ("Panda", "robots/panda.yaml")]
     if quick:
-        small = PlanOptions(nodes=801, max_control_points=20)
-        return Config(
-            repeat=repeat,
-            quick=True,
-            arms=[ArmCase("SCARA", "robots/scara.yaml", [("nodes 801, ≤ 20 CP", small)], [4000]),
-                  ArmCase("UR5", "robots/ur5.yaml", [("nodes 801, ≤ 20 CP", small)], [801])],
-            solve_options=small,
-            paper_samples=[200] if paper_samples is None else paper_samples,
-        )
-    tests = PlanOptions(nodes=801, max_control_points=20)
-    return Config(
-        repeat=repeat,
-        quick=False,
-        arms=[ArmCase("SCARA", "robots/scara.yaml", [("default", PlanOptions())], [4000, 2001]),
-              ArmCase("UR5", "robots/ur5.yaml",
-                      [("default", PlanOptions()), ("nodes 801, ≤ 20 CP", tests)], [2001, 801])],
-        solve_options=PlanOptions(),
-        paper_samples=[1000, 5000] if paper_samples is None else paper_samples,
-    )
+        return Config(True, repeat, arms, 10.0, [0.1, 10.0], [1001], 3,
+                      planner.PlanOptions(nodes=801, max_control_points=20, simulate=False),
+                      "PlanOptions(nodes=801, max_control_points=20, simulate=False)")
+    return Config(False, repeat, arms, 10.0, [0.05, 0.1, 1.0, 10.0, 100.0, 250.0],
+                  [1001, 2001, 4001], 5, planner.PlanOptions(), "default PlanOptions()")
 
 
-# --------------------------------------------------------------------------------------------
-# Running
+@dataclass
+class ArmResult:
+    """Section 1, one robot: plan() runs, toppra runs, Ruckig (rail only)."""
+
+    name: str
+    path: str
+    plans: Runs
+    toppra: Runs | None = None
+    ruckig: RuckigResult | None = None
+
+
+@dataclass
+class CaseResult:
+    """Sections 2 and 3, one case: its label, size and plan() runs."""
+
+    label: str
+    value: float
+    plans: Runs
+    ruckig: RuckigResult | None = None
+    same_as: str = ""
 
 
 @dataclass
@@ -456,98 +420,111 @@ class Results:
     config: Config
     started: dt.datetime
     load_start: tuple[float, float, float]
+    idle_start: float
     load_end: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    idle_start: float = float("nan")
     idle_end: float = float("nan")
     others_during: float = float("nan")
     wall_s: float = 0.0
     cpu_s: float = 0.0
-    tabulation: list[tuple[str, int, Runs]] = field(default_factory=list)
-    cold: list[Runs] = field(default_factory=list)
-    warm: Runs | None = None
-    plans: list[tuple[str, str, Runs]] = field(default_factory=list)
-    paper: list[tuple[int, Runs]] = field(default_factory=list)
-    bounds: dict[tuple[str, str], dict[str, Runs]] = field(default_factory=dict)
+    arms: list[ArmResult] = field(default_factory=list)
+    rails: list[CaseResult] = field(default_factory=list)
+    scara: list[CaseResult] = field(default_factory=list)
+    scara_nodes: list[CaseResult] = field(default_factory=list)
     tracemalloc_peak_mib: float = float("nan")
     tracemalloc_wall_s: float = float("nan")
     rss_mib: dict[str, float] = field(default_factory=dict)
 
 
-def bound_variants(dyn: PathDynamics, gridpoints: int, repeat: int, label: str) -> dict[str, Runs]:
-    """lower_bound as plan() calls it, on one grid only, and as a single TOPP-RA pass."""
-    variants: dict[str, dict[str, Any]] = {
-        "as in plan()": {},
-        "one grid": {"compare_gridpoints": None},
-        "one pass": {"compare_gridpoints": None, "passes": 1},
-    }
-    out = {}
-    for name, kw in variants.items():
-        def run(kw: dict[str, Any] = kw) -> BoundResult:
-            return lower_bound(dyn, gridpoints=gridpoints, **kw)
-        out[name] = measure(run, repeat, f"{label} bound {name}")
+def path_label(robot: planner.Robot) -> str:
+    """The YAML path's type and length, e.g. ``arc, 0.942 m``."""
+    path = default_path(robot)
+    return f"{path.kind}, {path.gamma_end:.4g} {path.unit}"
+
+
+def arm_result(name: str, robot: planner.Robot, cfg: Config, rail: float | None) -> ArmResult:
+    """Section 1 for one robot: default plan(), then toppra (and Ruckig) on its path."""
+    out = ArmResult(name, path_label(robot), plan_runs(robot, planner.PlanOptions(), cfg.repeat,
+                                                        name))
+    done = ok_plan(out.plans)
+    if done is not None:
+        out.toppra = measure(lambda: toppra_once(robot, done.dynamics), cfg.toppra_runs,
+                             f"{name} toppra")
+    if rail is not None:
+        out.ruckig = ruckig_rail(rail)
     return out
+
+
+def run_arms(cfg: Config, tmp: Path) -> list[ArmResult]:
+    """Section 1: the three arms and the long rail move."""
+    out = [arm_result(name, planner.load_robot(ROOT / yml), cfg, None) for name, yml in cfg.arms]
+    out.append(arm_result(f"rail {cfg.rail_long:g} m", rail_robot(tmp, cfg.rail_long), cfg,
+                          cfg.rail_long))
+    return out
+
+
+def run_rails(cfg: Config, tmp: Path) -> list[CaseResult]:
+    """Section 2: rail moves of each length, simulate=False, and Ruckig's optimum."""
+    opts = planner.PlanOptions(simulate=False)
+    return [CaseResult(f"{d:g} m", d, plan_runs(rail_robot(tmp, d), opts, cfg.repeat,
+                                                 f"rail {d:g} m"), ruckig_rail(d))
+            for d in cfg.rail_lengths]
+
+
+def run_scara(cfg: Config, tmp: Path) -> tuple[list[CaseResult], list[CaseResult]]:
+    """Section 3: SCARA path variants at the default nodes, and the spiral at several nodes."""
+    opts = planner.PlanOptions(simulate=False)
+    variants = []
+    paths, own = scara_paths(cfg.quick)
+    for i, (label, path_cfg) in enumerate(paths):
+        robot = scara_variant(tmp, f"v{i}", path_cfg)
+        variants.append(CaseResult(label, default_path(robot).gamma_end,
+                                   plan_runs(robot, opts, cfg.repeat, f"SCARA {label}")))
+    default = next(c for c in variants if c.label == own)
+    scara = planner.load_robot(ROOT / "robots" / "scara.yaml")
+    nodes = []
+    for n in cfg.scara_nodes:
+        if n == opts.nodes:
+            nodes.append(CaseResult(f"{n}", n, default.plans, same_as=default.label))
+            continue
+        runs = plan_runs(scara, planner.PlanOptions(nodes=n, simulate=False), cfg.repeat,
+                         f"SCARA nodes {n}")
+        nodes.append(CaseResult(f"{n}", n, runs))
+    if cfg.quick and opts.nodes not in cfg.scara_nodes:
+        nodes.append(CaseResult(f"{opts.nodes}", opts.nodes, default.plans,
+                                same_as=default.label))
+    return variants, sorted(nodes, key=lambda c: c.value)
+
+
+def run_memory(cfg: Config, res: Results) -> None:
+    """Section 4: tracemalloc peak of one SCARA plan() (last: tracing slows allocations)."""
+    scara = planner.load_robot(ROOT / "robots" / "scara.yaml")
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    try:
+        planner.plan(scara, options=cfg.memory_options)
+    except planner.PlannerError as exc:  # the peak up to the failure is still reported
+        log.warning("tracemalloc plan() failed: %s", exc)
+    res.tracemalloc_wall_s = time.perf_counter() - t0
+    res.tracemalloc_peak_mib = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
 
 
 def run_benchmarks(cfg: Config) -> Results:
     """Measure everything in this process."""
-    res = Results(cfg, dt.datetime.now(dt.UTC), os.getloadavg(), idle_start=others_busy())
+    res = Results(cfg, dt.datetime.now(dt.UTC), os.getloadavg(), others_busy())
     log.info("load average %s; other processes busy on %.2f cores",
              " ".join(f"{x:.2f}" for x in res.load_start), res.idle_start)
     cpu0, wall0, busy0 = time.process_time(), time.perf_counter(), machine_busy_s()
-    robots = {arm.name: load_robot(ROOT / arm.config) for arm in cfg.arms}
-    paths = {name: default_path(robot) for name, robot in robots.items()}
-
-    # 1. Tabulation.
-    for arm in cfg.arms:
-        for nodes in arm.tab_nodes:
-            runs = measure(lambda a=arm, n=nodes: tabulate_once(robots[a.name], paths[a.name], n),
-                           cfg.repeat, f"{arm.name} tabulation {nodes}")
-            res.tabulation.append((arm.name, nodes, runs))
-    res.rss_mib["after tabulation"] = max_rss_mib()
-
-    # 2. Single solves on the SCARA (tables at the solve options' node count).
-    scara, scara_path = robots["SCARA"], paths["SCARA"]
-    opts = cfg.solve_options
-    dyn = tabulate_once(scara, scara_path, opts.nodes).dynamics
-    chain = refinement_chain(dyn.gamma_end, opts)
-    for timing in chain:
-        res.cold.append(measure(lambda t=timing: solve_once(dyn, t, opts), cfg.repeat,
-                                f"cold solve {timing.n_ctrl} CP"))
-    res.warm = measure(lambda: warm_chain(dyn, chain, opts), cfg.repeat, "warm chain")
-    res.rss_mib["after single solves"] = max_rss_mib()
-
-    # plan() on each arm and setting, then the bound on the same tables.
-    for arm in cfg.arms:
-        for label, popts in arm.settings:
-            runs = plan_runs(robots[arm.name], paths[arm.name], popts, cfg.repeat,
-                             f"{arm.name} plan ({label})")
-            res.plans.append((arm.name, label, runs))
-            done = [r.result for r in runs.values if r.result is not None]
-            if done:
-                res.bounds[(arm.name, label)] = bound_variants(
-                    done[-1].dynamics, cfg.gridpoints, cfg.repeat, f"{arm.name} ({label})")
-    res.rss_mib["after plans and bounds"] = max_rss_mib()
-
-    # The paper method at smaller m, on the SCARA tables of the default plan (bound skipped:
-    # measured above on the same tables).
-    for m in cfg.paper_samples:
-        popts = replace(opts, method="paper", paper_samples=m, lower_bound=False)
-        res.paper.append((m, plan_runs(scara, scara_path, popts, cfg.repeat, f"paper m={m}",
-                                       dynamics=dyn)))
-    res.rss_mib["after paper method"] = max_rss_mib()
-
-    # 5. Memory: one SCARA plan() (with tabulation) under tracemalloc, last since tracing
-    # slows Python allocations and adds its own bookkeeping to the RSS.
-    if cfg.memory:
-        scara_opts = cfg.arms[0].settings[0][1]
-        tracemalloc.start()
-        t0 = time.perf_counter()
-        plan(scara, scara_path, replace(scara_opts))
-        res.tracemalloc_wall_s = time.perf_counter() - t0
-        res.tracemalloc_peak_mib = tracemalloc.get_traced_memory()[1] / 2**20
-        tracemalloc.stop()
-        res.rss_mib["after tracemalloc plan()"] = max_rss_mib()
-
+    with tempfile.TemporaryDirectory(prefix="bench-") as name:
+        tmp = Path(name)
+        res.arms = run_arms(cfg, tmp)
+        res.rss_mib["1. plan() vs toppra"] = max_rss_mib()
+        res.rails = run_rails(cfg, tmp)
+        res.rss_mib["2. rail vs Ruckig"] = max_rss_mib()
+        res.scara, res.scara_nodes = run_scara(cfg, tmp)
+        res.rss_mib["3. SCARA cost growth"] = max_rss_mib()
+        run_memory(cfg, res)
+        res.rss_mib["4. tracemalloc plan()"] = max_rss_mib()
     res.wall_s = time.perf_counter() - wall0
     res.cpu_s = time.process_time() - cpu0
     res.others_during = (machine_busy_s() - busy0 - res.cpu_s) / res.wall_s
@@ -594,14 +571,15 @@ def machine() -> list[tuple[str, str]]:
         except importlib.metadata.PackageNotFoundError:
             rows.append((pkg, "not installed"))
     rows.append(("IPOPT", "CasADi's bundled build, its default linear solver (MUMPS)"))
-    dirty = _git("status", "--porcelain", "--", "planner", "robots")
+    modified = [line for line in _git("status", "--porcelain").splitlines()
+                if line and not line.startswith("??")]
     rows.append(("commit", _git("rev-parse", "--short", "HEAD")
-                 + (" + uncommitted changes in planner/ or robots/" if dirty else "")))
+                 + (" + uncommitted changes" if modified else "")))
     return rows
 
 
 # --------------------------------------------------------------------------------------------
-# Report
+# Report helpers
 
 
 def fmt(x: float | None, digits: int = 3) -> str:
@@ -612,8 +590,13 @@ def fmt(x: float | None, digits: int = 3) -> str:
 
 
 def pct(x: float | None) -> str:
-    """A ratio as a percentage with two decimals."""
-    return "–" if x is None or not np.isfinite(x) else f"{100 * x:.2f} %"
+    """A ratio as a percentage; '–' for None or NaN."""
+    return "–" if x is None or not np.isfinite(x) else f"{100 * x:.3g} %"
+
+
+def ratio(a: float, b: float) -> float:
+    """a / b, NaN when b is not positive or either is NaN."""
+    return a / b if np.isfinite(a) and np.isfinite(b) and b > 0 else float("nan")
 
 
 def table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
@@ -623,359 +606,341 @@ def table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return "\n".join(lines)
 
 
-def _options(o: PlanOptions) -> str:
-    return (f"nodes {o.nodes}, {o.control_points}→≤{o.max_control_points} CP, "
-            f"{o.samples_per_span} samples/span")
+def failed(runs: Runs) -> str:
+    """The failure of the last run, shortened for a table cell."""
+    return f"failed: {runs.last.error[:120]}"
 
 
-@dataclass
-class Report:
-    """The report's text, built section by section."""
-
-    res: Results
-    parts: list[str] = field(default_factory=list)
-
-    def add(self, *text: str) -> None:
-        """Append paragraphs."""
-        self.parts.extend(text)
-
-    def text(self) -> str:
-        """The whole report."""
-        return "\n\n".join(self.parts) + "\n"
+def warning_notes(items: list[tuple[str, Runs]]) -> list[str]:
+    """One line per case whose plan carries warnings or whose run failed."""
+    notes = []
+    for label, runs in items:
+        p = ok_plan(runs)
+        if p is None:
+            notes.append(f"- {label}: {runs.last.error}")
+        elif p.warnings:
+            notes.append(f"- {label}: " + "; ".join(p.warnings))
+    return ["Warnings and failures:\n\n" + "\n".join(notes)] if notes else []
 
 
-def _plan_row(robot: str, label: str, runs: Runs) -> list[str]:
-    ok = [r for r in runs.values if r.result is not None]
-    last = runs.last
+# --------------------------------------------------------------------------------------------
+# Report sections
+
+
+def header(res: Results, argv: list[str]) -> list[str]:
+    """Title, provenance and how to rerun."""
+    cfg = res.config
+    when = res.started.strftime("%Y-%m-%d %H:%M UTC")
+    title = "# Benchmarks" + (" (quick smoke run: not the reference numbers)" if cfg.quick else "")
+    cmd = " ".join(["python", "scripts/bench.py", *map(shlex.quote, argv)])
+    reps = ("Each case ran once." if cfg.repeat == 1 else
+            f"Medians of {cfg.repeat} repetitions unless a *runs* column says otherwise: a "
+            f"case whose first run took over {LONG_CASE_S:.0f} s, or failed, ran once.")
+    return [
+        title,
+        f"Generated by `scripts/bench.py` on {when}, in one process; every number below comes "
+        f"from that run. {reps} Times are wall-clock seconds "
+        "(`time.perf_counter`); CPU is the process's user + system time over all threads.",
+        "Rerun from the repository root in the project's venv: `python scripts/bench.py` "
+        f"(this run: `{cmd}`; `--quick` for a smoke run, `--repeat N`, `--out FILE`).",
+    ]
+
+
+def machine_section(res: Results) -> list[str]:
+    """The machine, the software and the load."""
+    when = res.started.strftime("%Y-%m-%d %H:%M UTC")
+    la, lb = res.load_start, res.load_end
+    rows = [*machine(),
+            ("date", when),
+            ("load average (1/5/15 min)",
+             f"{la[0]:.2f} / {la[1]:.2f} / {la[2]:.2f} before the run, "
+             f"{lb[0]:.2f} / {lb[1]:.2f} / {lb[2]:.2f} at its end (includes this process)"),
+            ("other processes",
+             f"busy on {res.idle_start:.2f} cores just before the run, "
+             f"{res.others_during:.2f} on average during it, {res.idle_end:.2f} just after"),
+            ("this run", f"{res.wall_s:.0f} s wall, {res.cpu_s:.0f} s CPU "
+                         f"(CPU/wall {res.cpu_s / res.wall_s:.2f})")]
+    return [
+        "## Machine",
+        table(["", ""], [[a, b] for a, b in rows]),
+        "The machine is shared. *Other processes* is the machine's busy CPU time from "
+        "`/proc/stat` minus this process's own, per second of wall time: with "
+        f"{len(os.sched_getaffinity(0))} cores, up to about one busy core elsewhere leaves the "
+        "benchmark a core of its own; more makes it share (wall times inflate). Ratios "
+        "measured within this run are more robust than absolute seconds across runs.",
+    ]
+
+
+def _arm_time_row(a: ArmResult) -> list[str]:
+    runs = a.plans
+    if ok_plan(runs) is None:
+        return [a.name, a.path, fmt(runs.wall_s), fmt(runs.cpu_s), *["–"] * (len(PHASES) + 1),
+                str(runs.n)]
+    cols = [*PHASES[:3], "dense check", *PHASES[3:]]
+    return [a.name, a.path, fmt(runs.wall_s), fmt(runs.cpu_s),
+            *[fmt(phase(runs, k)) for k in cols], str(runs.n)]
+
+
+def _arm_result_row(a: ArmResult) -> list[str]:
+    p = ok_plan(a.plans)
+    if p is None:
+        return [a.name, failed(a.plans), *["–"] * 7]
+    bound = p.extras.get("bound")
+    return [a.name, str(n_ctrl(p)), str(p.iterations), f"{p.t_f:.6g}", fmt(p.lower_bound, 6),
+            pct(p.gap), bound.source if bound is not None else "none",
+            ", ".join(p.uncertified_active) or "none", str(len(p.warnings))]
+
+
+def _peer_row(a: ArmResult) -> list[str]:
+    tp = a.toppra
+    if tp is None:
+        return [a.name, "–", "–", "–", "–", "–", "–", "–"]
+    t = tp.last
+    return [a.name, t.constraints, f"{t.t_f:.6g}", t.code, fmt(tp.wall_s), str(tp.n),
+            fmt(ratio(a.plans.wall_s, tp.wall_s)),
+            fmt(ratio(phase(a.plans, "optimisation"), tp.wall_s))]
+
+
+def _ruckig_rows(arms: list[ArmResult]) -> list[list[str]]:
+    rows = []
+    for a in arms:
+        p = ok_plan(a.plans)
+        if a.ruckig is None or p is None:
+            continue
+        rk = a.ruckig
+        rows.append([a.name, f"{p.t_f:.6g}", f"{rk.duration:.6g}", pct(p.t_f / rk.duration - 1),
+                     fmt(1e6 * rk.time_s), fmt(ratio(a.plans.wall_s, rk.time_s))])
+    return rows
+
+
+def arms_section(res: Results) -> list[str]:
+    """Section 1: full plan() vs toppra (and Ruckig on the rail)."""
+    arms = res.arms
+    tp_runs = res.config.toppra_runs
+    return [
+        "## 1. Full plan() vs toppra, same process",
+        f"`planner.plan(robot, progress=cb)` with the default `PlanOptions()` on each robot's "
+        "YAML path (SCARA `robots/scara.yaml`, UR5 `robots/ur5.yaml`, Panda "
+        f"`robots/panda.yaml`), and a rail: `tests/data/slider.urdf` with its rail lengthened "
+        f"to ±1 km, |q̇| ≤ {RAIL_V:g} m/s, |q̈| ≤ {RAIL_A:g} m/s², |q⃛| ≤ {RAIL_J:g} m/s³, a "
+        f"line of {res.config.rail_long:g} m. Tabulation, bound, refinement, dense check, "
+        "verification and simulation are all included. Phases come from the callback's "
+        "timestamps: the time since the previous stage report is charged to the reported stage "
+        "(*tabulation*: `tabulate`; *bound*: `bound`, the TOPP-RA lower bound, computed before "
+        "the optimisation; *optimisation*: every `refine` round, including `initial_time`, "
+        "plus the dense check's `verify {round}` evaluations and re-solves; *verification*: "
+        "`verify {ok}`, the independent check; *simulation*: `simulate`; *other*: after the "
+        "last report; if the bound fails there is no `bound` report and its time falls into "
+        "optimisation). *dense check* is the dense check's share of optimisation. Medians per "
+        "phase, so they need not add up to the median wall time.",
+        table(["robot", "path", "wall s", "CPU s", *PHASES[:3], "dense check", *PHASES[3:],
+               "runs"],
+              [_arm_time_row(a) for a in arms]),
+        "What the plans found (last successful run): final control points, IPOPT iterations "
+        "over all solves (`plan.iterations`), t_f, the lower bound (`plan.lower_bound`), "
+        "`plan.gap` = t_f / bound − 1, what gives the bound (`plan.extras['bound'].source`), "
+        "the active limits the bound does not model (`plan.uncertified_active`) and the "
+        "number of `plan.warnings`.",
+        table(["robot", "final CP", "iterations", "t_f s", "bound s", "gap", "bound source",
+               "uncertified active", "warnings"], [_arm_result_row(a) for a in arms]),
+        "Peer: toppra's plain second-order solve on the same joint path: "
+        "`planner.bound.TablePath(plan.dynamics)` (the plan's own tables), "
+        "`JointVelocityConstraint` (each joint's `velocity_limit`), "
+        "`JointAccelerationConstraint` where a joint has an `acceleration_limit` (toppra's "
+        "default scheme), `JointTorqueConstraint` (±`torque_limit`, inverse dynamics "
+        "`pinocchio.rnea` on `robot.model`, rotor inertia included as armature; no dry "
+        "friction), `TOPPRA(..., solver_wrapper='seidel')` on a uniform grid of "
+        f"{TOPPRA_GRID} points, `compute_parameterization(0, 0)`. The time covers building the "
+        f"constraints and the algorithm and the solve; median of {tp_runs} runs. Its t_f is "
+        "that of the profile on the grid. It ignores the limits toppra has no constraint for "
+        "(jerk, voltage, current rate, RMS current, friction and contact), so its t_f is "
+        "neither a plan nor a bound of this problem. Ratios: median plan() wall time, and "
+        "median optimisation phase, over toppra's median.",
+        table(["robot", "toppra constraints", "toppra t_f s", "return code", "toppra s", "runs",
+               "plan() / toppra", "optimisation / toppra"], [_peer_row(a) for a in arms]),
+        "Rail against Ruckig's exact time-optimal 1-DoF rest-to-rest move (`ruckig.Ruckig(1)"
+        f".calculate` at the same limits; its time per call is the median over "
+        f"{RUCKIG_BATCHES} batches of the mean of {RUCKIG_CALLS} calls, the Ruckig, "
+        "InputParameter and Trajectory objects built once). Gap to Ruckig = t_f / Ruckig − 1.",
+        table(["case", "t_f s", "Ruckig s", "gap to Ruckig", "Ruckig µs", "plan() / Ruckig"],
+              _ruckig_rows(arms)),
+        *warning_notes([(a.name, a.plans) for a in arms]),
+    ]
+
+
+def _rail_row(c: CaseResult) -> list[str]:
+    p, runs = ok_plan(c.plans), c.plans
+    rk = c.ruckig.duration if c.ruckig else float("nan")
+    if p is None:
+        return [c.label, failed(runs), f"{rk:.6g}", *["–"] * 6, str(runs.n)]
+    return [c.label, f"{p.t_f:.6g}", f"{rk:.6g}", pct(p.t_f / rk - 1), pct(p.gap),
+            str(n_ctrl(p)), str(len(p.history)), fmt(phase(runs, "optimisation")),
+            fmt(runs.wall_s), str(runs.n)]
+
+
+def rails_section(res: Results) -> list[str]:
+    """Section 2: rail moves of growing length against Ruckig."""
+    return [
+        "## 2. Rail moves against Ruckig (cost growth with length)",
+        f"The rail of section 1 (|q̇| ≤ {RAIL_V:g} m/s, |q̈| ≤ {RAIL_A:g} m/s², "
+        f"|q⃛| ≤ {RAIL_J:g} m/s³) over d metres, `plan(robot, options=PlanOptions("
+        "simulate=False), progress=cb)` (defaults otherwise; tabulation, bound, dense check "
+        "and verification included, no simulation). *gap to Ruckig* = t_f / Ruckig's exact "
+        "duration − 1; *gap* = `plan.gap` (to the package's own bound); *rounds* = "
+        "`len(plan.history)`, the refinement rounds; *optimisation* as in section 1; *plan()* "
+        "the whole call.",
+        table(["d", "t_f s", "Ruckig s", "gap to Ruckig", "gap", "final CP", "rounds",
+               "optimisation s", "plan() s", "runs"], [_rail_row(c) for c in res.rails]),
+        *warning_notes([(f"rail {c.label}", c.plans) for c in res.rails]),
+    ]
+
+
+def _scara_row(c: CaseResult, first: str) -> list[str]:
+    p, runs = ok_plan(c.plans), c.plans
+    note = f" (the run above: {c.same_as})" if c.same_as else ""
+    if p is None:
+        return [first + note, failed(runs), *["–"] * 6, str(runs.n)]
+    return [first + note, f"{p.t_f:.6g}", fmt(p.lower_bound, 6), pct(p.gap), str(n_ctrl(p)),
+            fmt(phase(runs, "optimisation")), fmt(runs.wall_s), str(p.iterations), str(runs.n)]
+
+
+def scara_section(res: Results) -> list[str]:
+    """Section 3: the SCARA's cost growth with the path and the node count."""
+    heads = ["t_f s", "bound s", "gap", "final CP", "optimisation s", "plan() s", "iterations",
+             "runs"]
+    return [
+        "## 3. SCARA cost growth",
+        "`plan(robot, options=PlanOptions(simulate=False), progress=cb)` on the SCARA with "
+        "other paths: `robots/scara.yaml` copied to a temporary directory (next to a symlink "
+        "of `robots/scara.urdf`) with its `path:` replaced by the paper spiral at several "
+        "`gamma_end` (the last is the YAML's own), a line and an arc, both starting at the "
+        "tool's position at `initial_configuration` (forward kinematics) and staying 0.2–0.36 m "
+        "from the base. Defaults otherwise (2001 nodes); tabulation, bound, dense check and "
+        "verification included, no simulation. *optimisation* as in section 1.",
+        table(["path", *heads], [_scara_row(c, c.label) for c in res.scara]),
+        "The YAML's spiral at several node counts (`PlanOptions(nodes=N, simulate=False)`; "
+        "the default 2001 is the spiral run above, not measured again).",
+        table(["nodes", *heads], [_scara_row(c, c.label) for c in res.scara_nodes]),
+        *warning_notes([(f"SCARA {c.label}", c.plans) for c in res.scara + res.scara_nodes
+                        if not c.same_as]),
+    ]
+
+
+def memory_section(res: Results) -> list[str]:
+    """Section 4: tracemalloc peak and max RSS."""
+    return [
+        "## 4. Peak memory",
+        f"tracemalloc peak of one SCARA `plan()` ({res.config.memory_label}, tabulation "
+        f"included), run last: **{res.tracemalloc_peak_mib:.1f} MiB** of Python-level "
+        "allocations (numpy arrays included; CasADi's, IPOPT's and Pinocchio's C++ heaps are "
+        f"not traced). That run took {res.tracemalloc_wall_s:.1f} s under tracing (not a "
+        "timing). Max RSS of the whole benchmark process "
+        "(`resource.getrusage(RUSAGE_SELF).ru_maxrss`: monotone, so each row is the peak up "
+        "to the end of that section, interpreter and libraries included):",
+        table(["after section", "max RSS"], [[k, f"{v:.0f} MiB"] for k, v in
+                                             res.rss_mib.items()]),
+    ]
+
+
+# --------------------------------------------------------------------------------------------
+# Reading
+
+
+def _span(values: list[float], form: Callable[[float], str]) -> str:
+    """'a' or 'a–b' over the finite values."""
+    vals = sorted(v for v in values if np.isfinite(v))
+    if not vals:
+        return "–"
+    return form(vals[0]) if len(vals) == 1 else f"{form(vals[0])}–{form(vals[-1])}"
+
+
+def _reading_arms(res: Results) -> list[str]:
+    notes = []
+    for a in res.arms:
+        p = ok_plan(a.plans)
+        if p is None:
+            notes.append(f"**{a.name}:** plan() failed ({a.plans.last.error}).")
+            continue
+        ph = {k: phase(a.plans, k) for k in PHASES}
+        top = max(ph, key=lambda k: ph[k] if np.isfinite(ph[k]) else -1.0)
+        wall = a.plans.wall_s
+        line = (f"**{a.name}:** plan() {wall:.3g} s, of which {top} {ph[top]:.3g} s "
+                f"({100 * ph[top] / wall:.0f} %); t_f {pct(p.gap)} above its bound")
+        if a.toppra is not None:
+            line += (f"; {ratio(wall, a.toppra.wall_s):.3g}× toppra's plain solve "
+                     f"({a.toppra.wall_s:.3g} s), optimisation alone "
+                     f"{ratio(ph['optimisation'], a.toppra.wall_s):.3g}×")
+        notes.append(line + ".")
+    return notes
+
+
+def _reading_rails(res: Results) -> list[str]:
+    ok = [(c, ok_plan(c.plans)) for c in res.rails]
+    ok = [(c, p) for c, p in ok if p is not None and c.ruckig is not None]
     if not ok:
-        return [robot, label, fmt(runs.wall_s), "–", "–", "–", "–", "–", "–", "–", "–",
-                str(last.iterations), f"failed: {last.status}", str(runs.n)]
-    ph = [fmt(runs.median(lambda r, k=k: r.phases.get(k, float("nan"))))
-          for k in ("tabulation", "refinement", "dense check", "verification", "bound")]
-    res = ok[-1].result
-    return [robot, label, fmt(runs.wall_s), fmt(runs.cpu_s), *ph,
-            str(res.timing.n_ctrl) if hasattr(res.timing, "n_ctrl") else "–", str(res.samples),
-            str(int(runs.median(lambda r: r.iterations))), f"{res.t_f:.6g}", str(runs.n)]
+        return []
+    gaps = [p.t_f / c.ruckig.duration - 1 for c, p in ok]
+    c0, c1 = ok[0][0], ok[-1][0]
+    return [
+        f"**Rail vs Ruckig:** over d = {c0.label} … {c1.label} the plans are "
+        f"{_span(gaps, pct)} slower than Ruckig's exact optimum, with "
+        f"{_span([n_ctrl(p) for _, p in ok], lambda x: f'{x:.0f}')} control points; "
+        f"plan() takes {c0.plans.wall_s:.3g} s at {c0.label} and {c1.plans.wall_s:.3g} s at "
+        f"{c1.label} ({ratio(c1.plans.wall_s, c0.plans.wall_s):.3g}×), Ruckig "
+        f"{_span([1e6 * c.ruckig.time_s for c, _ in ok], lambda x: f'{x:.3g}')} µs."
+    ]
+
+
+def _growth(cases: list[CaseResult], what: str) -> str:
+    ok = [c for c in cases if ok_plan(c.plans) is not None]
+    if len(ok) < 2:
+        return ""
+    a, b = ok[0], ok[-1]
+    oa, ob = phase(a.plans, "optimisation"), phase(b.plans, "optimisation")
+    pa, pb = ok_plan(a.plans), ok_plan(b.plans)
+    return (f"from {what}{a.label} to {b.label} the optimisation goes from {oa:.3g} s to "
+            f"{ob:.3g} s ({ratio(ob, oa):.3g}×), t_f from {pa.t_f:.6g} s to {pb.t_f:.6g} s, "
+            f"control points {n_ctrl(pa)} → {n_ctrl(pb)}")
+
+
+def _reading_scara(res: Results) -> list[str]:
+    spirals = [c for c in res.scara if c.label.startswith("spiral")]
+    parts = [s for s in (_growth(spirals, ""), _growth(res.scara_nodes, "nodes ")) if s]
+    gaps = [ok_plan(c.plans).gap for c in res.scara if ok_plan(c.plans) is not None]
+    gaps = [g for g in gaps if g is not None]
+    if not parts and not gaps:
+        return []
+    line = "**SCARA cost growth:** " + "; ".join(parts)
+    if gaps:
+        line += ("; " if parts else "") + f"gaps to the bound over the paths {_span(gaps, pct)}"
+    return [line + "."]
+
+
+def _reading_load(res: Results) -> str:
+    ncpu = len(os.sched_getaffinity(0))
+    shared = res.others_during > ncpu - 1 + 0.2
+    return (
+        f"**Load:** other processes kept {res.others_during:.2f} of the {ncpu} cores busy on "
+        f"average during the run (CPU/wall of the benchmark {res.cpu_s / res.wall_s:.2f}); "
+        + ("the benchmark had to share a core at times, so absolute times are pessimistic and "
+           "the ratios are the more robust numbers." if shared else
+           "the benchmark had a core to itself (caches and memory bandwidth still shared).")
+    )
+
+
+def reading(res: Results) -> list[str]:
+    """A short reading of the numbers, generated from them."""
+    mem = (f"**Memory:** tracemalloc peak {res.tracemalloc_peak_mib:.1f} MiB for one SCARA "
+           f"plan(); max RSS {max(res.rss_mib.values(), default=float('nan')):.0f} MiB.")
+    return ["## Reading", *_reading_arms(res), *_reading_rails(res), *_reading_scara(res), mem,
+            _reading_load(res)]
 
 
 def build_report(res: Results, argv: list[str]) -> str:
     """The BENCHMARKS.md text."""
-    cfg = res.config
-    rep = Report(res)
-    when = res.started.strftime("%Y-%m-%d %H:%M UTC")
-    title = "# Benchmarks" + (" (quick smoke run: not the reference numbers)" if cfg.quick else "")
-    cmd = " ".join(["python", "scripts/bench.py", *map(shlex.quote, argv)])
-    rep.add(
-        title,
-        "Generated by `scripts/bench.py` in one process; every number below comes from the run "
-        f"of {when}. Medians of {cfg.repeat} repetition{'s' if cfg.repeat > 1 else ''} unless "
-        "the *runs* column says otherwise "
-        f"(a run over {REPEAT_BUDGET_S:.0f} s, or a failed solve, is not repeated). Times are "
-        "wall-clock seconds (`time.perf_counter`); CPU is the process's user + system time.",
-        f"Rerun (from the repository root, in the project's venv): `python scripts/bench.py`"
-        f" (this run: `{cmd}`; `--quick` for a smoke run, `--repeat N`, `--out FILE`).",
-    )
-    la, lb = res.load_start, res.load_end
-    mrows = [*machine(),
-             ("date", when),
-             ("load average (1/5/15 min)",
-              f"{la[0]:.2f} / {la[1]:.2f} / {la[2]:.2f} before the run, "
-              f"{lb[0]:.2f} / {lb[1]:.2f} / {lb[2]:.2f} at its end (includes this process)"),
-             ("other processes",
-              f"busy on {res.idle_start:.2f} cores just before the run, "
-              f"{res.others_during:.2f} on average during it, {res.idle_end:.2f} just after"),
-             ("this run", f"{res.wall_s:.0f} s wall, {res.cpu_s:.0f} s CPU "
-                          f"(CPU/wall {res.cpu_s / res.wall_s:.2f})")]
-    rep.add("## Machine", table(["", ""], [[a, b] for a, b in mrows]))
-    rep.add(
-        "The machine is shared. *Other processes* is the machine's busy CPU time from "
-        "`/proc/stat` minus this process's own, per second of wall time: with "
-        f"{len(os.sched_getaffinity(0))} cores and a single-threaded benchmark (CPU/wall "
-        "≈ 1), up to about one busy core elsewhere leaves it a core of its own, more makes it "
-        "share (wall times inflate). Ratios measured in this run are more robust than absolute "
-        "seconds compared across runs."
-    )
-
-    # 1. Tabulation.
-    rows = []
-    for robot, nodes, runs in res.tabulation:
-        ik, dy = runs.median(lambda v: v.ik_s), runs.median(lambda v: v.dynamics_s)
-        tot = runs.median(lambda v: v.total_s)
-        rows.append([robot, str(nodes), fmt(ik), fmt(dy), fmt(tot),
-                     fmt(1e3 * tot / nodes), str(runs.n)])
-    rep.add("## 1. Tabulation (issue 3)",
-            "Inverse kinematics along the path (`solve_joint_path`: Newton per node plus q', q'', "
-            "q''') and the dynamics tables (`build_path_dynamics`: RNEA and its derivatives per "
-            "node, then the CasADi B-spline interpolant), on each robot's YAML path. The SCARA "
-            "row at 4000 nodes is the paper path of issue 3.",
-            table(["robot", "nodes", "IK s", "dynamics s", "total s", "ms / node", "runs"], rows))
-
-    # 2. Solve speed.
-    o = cfg.solve_options
-    rows = []
-    warm_by_n: dict[int, list[Solve]] = {}
-    if res.warm is not None:
-        for chain in res.warm.values:
-            for s in chain:
-                warm_by_n.setdefault(s.control_points, []).append(s)
-    for runs in res.cold:
-        s = runs.last
-        rows.append(_solve_row("cold", runs.values, runs.n))
-        ws = warm_by_n.get(s.control_points, [])
-        if ws and s.control_points != o.control_points:
-            rows.append(_solve_row("warm", ws, len(ws)))
-    rep.add(
-        "## 2. Solve speed (issue 4), SCARA",
-        f"### Single B-spline solves\n\nTables at {o.nodes} nodes; degree {o.degree}, "
-        f"{o.samples_per_span} samples per knot span (`bspline_samples`), IPOPT with the "
-        f"problem's default options (tol {IPOPT_DEFAULTS['tol']:g}). Sizes are the refinement's: "
-        f"{o.control_points} control points, then knots inserted in every span. *cold*: the "
-        "family's smoothstep guess and `initial_time`'s t_f (as plan()'s first round); *warm*: "
-        "the next coarser solution transferred exactly (as plan()'s refinement: primal only). "
-        "*start* is `initial_time` (cold) or the transfer (warm); *build* is `build_problem` "
-        "including CasADi's `nlpsol`; *IPOPT* the solver call, of which *evals* is CasADi "
-        "evaluating the constraints, their Jacobian and the Lagrangian's Hessian (IPOPT's stats); "
-        "the rest is IPOPT itself (mostly MUMPS).",
-        table(["start", "CP", "samples", "start s", "build s", "IPOPT s", "evals s", "iterations",
-               "t_f s", "status", "runs"], rows),
-    )
-    rows = [_plan_row(robot, label, runs) for robot, label, runs in res.plans]
-    settings = "; ".join(f"{arm.name} *{label}*: {_options(po)}"
-                         for arm in cfg.arms for label, po in arm.settings)
-    rep.add(
-        "### Full plan()",
-        "`plan(robot)` with the YAML path, tabulation included; the default options "
-        "(B-spline, refinement until t_f improves by < 0.1 % or the control points would exceed "
-        "the maximum, the dense check that adds samples and re-solves, the independent "
-        "verification, the TOPP-RA bound). Phases are from plan()'s progress callback "
-        "timestamps (medians per phase, so they need not add up to the median total): "
-        "*refinement* includes `initial_time` and every refinement solve; *dense check* its "
-        f"re-solves on added samples. Settings: {settings}.",
-        table(["robot", "setting", "wall s", "CPU s", "tabulation", "refinement", "dense check",
-               "verification", "bound", "final CP", "samples", "iterations", "t_f s", "runs"],
-              rows),
-    )
-    rows = []
-    for m, runs in res.paper:
-        last = runs.last
-        if last.result is None:
-            rows.append([str(m), fmt(runs.wall_s), str(last.iterations), "–",
-                         f"failed: {last.status}", last.error, str(runs.n)])
-        else:
-            rows.append([str(m), fmt(runs.wall_s), str(int(runs.median(lambda r: r.iterations))),
-                         f"{last.t_f:.6g}", last.status, "", str(runs.n)])
-    rep.add(
-        "### Paper method at smaller m",
-        f"`PlanOptions(method='paper', paper_samples=m, lower_bound=False)` on the same "
-        f"{o.nodes}-node SCARA tables (tabulation and bound excluded; dense check and "
-        f"verification included; each first solves on {PAPER_COARSE_INTERVALS} intervals from "
-        "the seeded random start). A `SolverError` is reported with its status, and the time "
-        "until it was raised.",
-        table(["m", "wall s", "iterations", "t_f s", "status", "message", "runs"], rows),
-    )
-
-    # 3./4. Peer comparison.
-    rep.add(*_peer_sections(res))
-
-    # 5. Memory.
-    rows = [[k, f"{v:.0f} MiB"] for k, v in res.rss_mib.items()]
-    mem = []
-    if cfg.memory:
-        mem.append(
-            f"tracemalloc peak of one SCARA `plan()` ({cfg.arms[0].settings[0][0]} settings, "
-            f"tabulation included): **{res.tracemalloc_peak_mib:.1f} MiB** of Python-level "
-            "allocations (numpy arrays included; CasADi's and Pinocchio's C++ heaps are not "
-            f"traced). That run took {res.tracemalloc_wall_s:.1f} s under tracing (not a timing)."
-        )
-    mem.append(
-        "Max RSS of the whole benchmark process (`resource.getrusage(RUSAGE_SELF).ru_maxrss`, "
-        "monotone, so each line is the peak up to that point, interpreter and libraries "
-        "included):"
-    )
-    rep.add("## 5. Peak memory", *mem, table(["after", "max RSS"], rows))
-    rep.add("## Reading", *_reading(res))
-    return rep.text()
-
-
-def _solve_row(start: str, solves: list[Solve], n: int) -> list[str]:
-    def med(key: Callable[[Solve], float]) -> float:
-        return statistics.median(float(key(s)) for s in solves)
-
-    s = solves[-1]
-    return [start, str(s.control_points), str(s.samples), fmt(med(lambda v: v.start_s)),
-            fmt(med(lambda v: v.build_s)), fmt(med(lambda v: v.ipopt_s)),
-            fmt(med(lambda v: v.evals_s)), str(int(med(lambda v: v.iterations))),
-            f"{s.t_f:.6g}", s.status, str(n)]
-
-
-def _bounds_for(res: Results, robot: str, label: str) -> dict[str, Runs] | None:
-    return res.bounds.get((robot, label))
-
-
-def _dropped(bound: BoundResult) -> str:
-    """The kinds of limit the relaxation dropped, e.g. ``rms_current, current_rate``."""
-    kinds = dict.fromkeys(d.split("[")[0] for d in bound.dropped)
-    return ", ".join(kinds) or "none"
-
-
-def _paper_t_f(res: Results) -> tuple[float, str]:
-    """The best converged paper-method t_f and its m, or NaN and the statuses."""
-    done = [(runs.last.t_f, m) for m, runs in res.paper if runs.last.result is not None]
-    if done:
-        t_f, m = min(done)
-        return t_f, f"m = {m}"
-    return float("nan"), ", ".join(f"m = {m}: {runs.last.status}" for m, runs in res.paper)
-
-
-def _peer_sections(res: Results) -> list[str]:
-    cfg = res.config
-    out = ["## 3. Peer comparison with toppra (issue 6) and 4. the 6-DoF arm (UR5)"]
-    out.append(
-        f"`planner.bound.lower_bound(dyn, gridpoints={cfg.gridpoints})` runs toppra 0.6 "
-        "(TOPP-RA, seidel LPs) on a relaxation of the same limits along the same joint path "
-        "(the plan's own tables). *as in plan()*: the defaults plan() uses (chord refinement "
-        f"passes until t_f changes by < 1e-5, plus a {cfg.gridpoints // 2}-point grid as "
-        "discretisation check); *one grid*: without the check grid; *one pass*: a single "
-        "TOPP-RA solve (controllable sets + forward pass), a weaker bound. Measured in this "
-        "process right after the plans, on the tables of the last plan() run."
-    )
-    rows = []
-    for robot, label, _ in res.plans:
-        b = _bounds_for(res, robot, label)
-        if b is None:
-            continue
-        for name, runs in b.items():
-            r: BoundResult = runs.last
-            rows.append([robot, label, name, fmt(runs.wall_s), f"{r.t_f:.6g}", str(r.passes),
-                         _dropped(r), str(runs.n)])
-    out.append(table(["robot", "setting", "bound", "wall s", "t_f bound s", "passes",
-                      "limits dropped", "runs"], rows))
-
-    rows = []
-    scara_single = {runs.last.control_points: runs for runs in res.cold}
-    for robot, label, runs in res.plans:
-        b = _bounds_for(res, robot, label)
-        if b is None:
-            continue
-        ref, one = b["as in plan()"].wall_s, b["one pass"].wall_s
-        own = runs.median(lambda r: r.phases.get("bound", 0.0) + r.phases.get("tabulation", 0.0))
-        rows.append([robot, label, "plan() total", fmt(runs.wall_s), "as in plan()", fmt(ref),
-                     fmt(runs.wall_s / ref)])
-        rows.append([robot, label, "plan() − tabulation − its bound", fmt(runs.wall_s - own),
-                     "as in plan()", fmt(ref), fmt((runs.wall_s - own) / ref)])
-        if robot == "SCARA" and scara_single:
-            for n in (min(scara_single), max(scara_single)):
-                sr = scara_single[n]
-                tot = sr.median(lambda s: s.build_s + s.ipopt_s)
-                rows.append([robot, label, f"one cold solve, {n} CP (build + IPOPT)", fmt(tot),
-                             "one pass", fmt(one), fmt(tot / one)])
-    out.append("Wall-time ratio ours / toppra (medians of this run):")
-    out.append(table(["robot", "setting", "ours", "ours s", "toppra", "toppra s", "ratio"], rows))
-
-    paper_tf, paper_note = _paper_t_f(res)
-    rows = []
-    for robot, label, runs in res.plans:
-        ok = [r.result for r in runs.values if r.result is not None]
-        b = _bounds_for(res, robot, label)
-        if not ok or b is None:
-            continue
-        t_f, bound = ok[-1].t_f, b["as in plan()"].last.t_f
-        pt = paper_tf if robot == "SCARA" else float("nan")
-        rows.append([robot, label, f"{t_f:.6g}", f"{bound:.6g}", pct(t_f / bound - 1),
-                     f"{pt:.6g}" if np.isfinite(pt) else "–",
-                     pct(pt / bound - 1) if np.isfinite(pt) else "–",
-                     pct(t_f / pt - 1) if np.isfinite(pt) else "–"])
-    out.append(
-        "Optimality gaps (gap = t_f / bound − 1; the bound is a true lower bound up to its "
-        f"discretisation error; paper method: {paper_note}):"
-    )
-    out.append(table(["robot", "setting", "t_f ours s", "t_f bound s", "gap", "t_f paper s",
-                      "paper gap", "ours vs paper"], rows))
-    return out
-
-
-def _reading(res: Results) -> list[str]:
-    """A short reading of the numbers, generated from them."""
-    notes = []
-    scara = next((runs for robot, _, runs in res.plans if robot == "SCARA"), None)
-    if scara is not None and any(r.result for r in scara.values):
-        ph = {k: scara.median(lambda r, k=k: r.phases.get(k, float("nan")))
-              for k in ("tabulation", "refinement", "dense check", "verification", "bound")}
-        total = scara.wall_s
-        top = sorted(ph.items(), key=lambda kv: -kv[1] if np.isfinite(kv[1]) else 0.0)
-        share = ", ".join(f"{k} {v:.1f} s ({100 * v / total:.0f} %)" for k, v in top)
-        notes.append(f"**What dominates (SCARA plan(), {total:.1f} s):** {share}.")
-    if res.cold:
-        notes.append(_solve_reading(res))
-    for robot, label, runs in res.plans:
-        b = _bounds_for(res, robot, label)
-        ok = [r.result for r in runs.values if r.result is not None]
-        if b is None or not ok:
-            continue
-        ref = b["as in plan()"]
-        bound: BoundResult = ref.last
-        miss = max(bound.margins.values(), default=0.0)
-        if not bound.dropped and miss < 1e-9:
-            why = ("Here the relaxation is exact (no limit dropped, no friction to linearise), "
-                   "so the gap is what the smooth family at this size costs (γ̈ and γ⃛ zero "
-                   "at both ends, C⁴ timing, against TOPP-RA's bang-bang profile) plus the "
-                   "bound's O(Δγ) discretisation error.")
-        else:
-            why = (f"toppra solves a relaxation (dropped: {_dropped(bound)}; friction, contact "
-                   f"and back-EMF bounded linearly, missing the exact terms by up to {miss:.3g} "
-                   "N m along its optimum), so part of the gap is the relaxation's and part "
-                   "the smooth family's.")
-        notes.append(
-            f"**{robot} ({label}) vs toppra:** plan() takes {runs.wall_s / ref.wall_s:.0f}× the "
-            f"wall time of the TOPP-RA bound ({runs.wall_s:.1f} s vs {ref.wall_s:.2f} s). Its "
-            f"t_f is {pct(ok[-1].t_f / bound.t_f - 1)} above the bound: the true minimum time "
-            "lies between the two (up to the bound's discretisation error), so the plan is at "
-            f"most that far from optimal. {why}"
-        )
-    paper_tf, note = _paper_t_f(res)
-    if np.isfinite(paper_tf):
-        notes.append(f"The paper method converged ({note}) at t_f = {paper_tf:.6g} s.")
-    elif res.paper:
-        notes.append(f"The paper method did not converge at the m tried ({note}); no paper t_f "
-                     "to compare in this run.")
-    ncpu = len(os.sched_getaffinity(0))
-    share = res.others_during > ncpu - 1 + 0.2
-    notes.append(
-        f"**Load:** other processes kept {res.others_during:.2f} of the {ncpu} cores busy on "
-        f"average during the run (CPU/wall of the benchmark {res.cpu_s / res.wall_s:.2f}); "
-        + ("the benchmark had to share its core at times, so absolute times are pessimistic; "
-           "the ratios, measured under the same conditions, are the more robust numbers."
-           if share else "the benchmark had a core to itself, so the times should be "
-           "representative of this machine (caches and memory bandwidth were still shared).")
-    )
-    return notes
-
-
-def _solve_reading(res: Results) -> str:
-    """How single-solve cost grows with size, and what warm starts save."""
-    small, big = res.cold[0], res.cold[-1]
-
-    def per_iter(runs: Runs) -> float:
-        return runs.median(lambda v: v.ipopt_s / max(v.iterations, 1))
-
-    s = big.last
-    ipopt, evals = big.median(lambda v: v.ipopt_s), big.median(lambda v: v.evals_s)
-    line = (f"**Single solves:** the largest ({s.control_points} CP, {s.samples} samples) takes "
-            f"{ipopt:.1f} s in IPOPT from a cold start ({s.iterations} iterations), "
-            f"{100 * evals / ipopt:.0f} % of it in CasADi's evaluations of the constraint "
-            "Jacobian and the Hessian, the rest in IPOPT itself (MUMPS)")
-    if big is not small:
-        a, b = per_iter(small), per_iter(big)
-        p = np.log(b / a) / np.log(big.last.samples / small.last.samples)
-        line += (f". Time per iteration grows from {1e3 * a:.1f} ms at {small.last.samples} "
-                 f"samples to {1e3 * b:.0f} ms at {big.last.samples} (≈ samples^{p:.2f})")
-    if res.warm is not None:
-        warm = [c for ch in res.warm.values for c in ch if c.control_points == s.control_points]
-        if warm and s.control_points != res.config.solve_options.control_points:
-            wi = statistics.median(c.ipopt_s for c in warm)
-            line += (f"; warm-started from the next coarser solution (as plan() refines) it "
-                     f"needs {warm[-1].iterations} iterations and {wi:.1f} s")
-    return line + "."
+    parts = [*header(res, argv), *machine_section(res), *arms_section(res),
+             *rails_section(res), *scara_section(res), *memory_section(res), *reading(res)]
+    return "\n\n".join(parts) + "\n"
 
 
 # --------------------------------------------------------------------------------------------
@@ -984,23 +949,17 @@ def _solve_reading(res: Results) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmarks and write (or print) the report."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeat", type=int, default=None,
-                        help="repetitions per measurement (default 3; 1 with --quick)")
+                        help="repetitions per case (default 3; 1 with --quick)")
     parser.add_argument("--quick", action="store_true",
-                        help="smoke run: small sizes, one repetition, report printed")
+                        help="smoke run: fewer cases, one repetition; prints unless --out")
     parser.add_argument("--out", default=None,
-                        help="report file ('-' to print only); default BENCHMARKS.md at the "
-                             "repository root, or '-' with --quick")
-    parser.add_argument("--paper-samples", type=int, nargs="*", default=None, metavar="M",
-                        help="m values of the paper method (default 200 1000; none to skip)")
-    parser.add_argument("--no-memory", action="store_true",
-                        help="skip the tracemalloc plan() run")
+                        help="report file, '-' to print only (default BENCHMARKS.md at the "
+                             "repository root; '-' with --quick)")
     parser.add_argument("-v", "--verbose", action="store_true", help="the planner's logs too")
     args = parser.parse_args(argv)
     argv = sys.argv[1:] if argv is None else argv
-
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s",
                         datefmt="%H:%M:%S")
     if not args.verbose:
@@ -1008,17 +967,14 @@ def main(argv: list[str] | None = None) -> int:
     repeat = args.repeat if args.repeat is not None else (1 if args.quick else 3)
     if repeat < 1:
         parser.error("--repeat must be at least 1")
-    cfg = make_config(repeat, args.quick, args.paper_samples)
-    cfg.memory = not args.no_memory
     out = args.out if args.out is not None else ("-" if args.quick else str(ROOT / "BENCHMARKS.md"))
-
-    log.info("load average at start: %s", " ".join(f"{x:.2f}" for x in os.getloadavg()))
-    res = run_benchmarks(cfg)
+    res = run_benchmarks(make_config(args.quick, repeat))
     text = build_report(res, argv)
     if out != "-":
         Path(out).write_text(text)
         log.info("wrote %s (%.0f s)", out, res.wall_s)
-    print(text, end="")
+    else:
+        print(text, end="")
     return 0
 
 

@@ -37,5 +37,6 @@ def test_rail_plan_within_target_of_ruckig(tmp_path, d, v, a, j) -> None:
     assert plan.t_f >= exact * (1 - 1e-9)  # nothing beats the exact optimum
     assert plan.t_f / exact - 1 <= RAIL_GAP
     assert plan.lower_bound <= exact * (1 + 1e-9)
-    # The jerk limit is active and the bound does not model it along the path: said so.
-    assert "jerk[rail]" in plan.uncertified_active
+    # An active jerk limit is not modelled along the path by the bound: said so.
+    active_jerk = [n for n in plan.active_limits if n.startswith("jerk")]
+    assert plan.uncertified_active == active_jerk

@@ -229,11 +229,11 @@ def test_tool_motion_is_forward_kinematics_of_q(scara_plan):
         np.testing.assert_allclose(traj.ee[k], urdf.get_transform("pen_tip")[:3, 3], atol=1e-12)
     # Velocity, acceleration and jerk against fourth-order central differences of the position
     # in time, at the midpoints of knot spans wider than the stencil (the timing is a
-    # polynomial across each stencil). Short spans near switches make the timing's higher
-    # derivatives large, so the stencil is narrow.
-    h = 1e-3
+    # polynomial across each stencil). Short spans near switches have large higher
+    # derivatives, so the stencils sit in the widest spans.
+    h = 2e-3
     br = scara_plan.timing.breakpoints() * scara_plan.t_f
-    wide = np.flatnonzero(np.diff(br) > 8 * h)
+    wide = np.flatnonzero(np.diff(br) > 25 * h)
     assert wide.size >= 5
     for i in wide[:: max(1, wide.size // 7)]:
         tk = 0.5 * (br[i] + br[i + 1])
