@@ -283,6 +283,7 @@ def build_problem(
     backoff: float = 0.0,
     t_ref: float | None = None,
     tighten: np.ndarray | None = None,
+    rms_tighten: np.ndarray | None = None,
 ) -> Problem:
     """Build the NLP for a timing family and a set of constraint samples.
 
@@ -300,6 +301,8 @@ def build_problem(
         tighten: Extra relative tightening per pointwise limit and sample, (limits, K), on
             top of ``backoff``: where a limit peaks above its bound between two samples, the
             nearest sample is held that much lower instead of adding a sample next to it.
+        rms_tighten: Extra relative tightening per RMS limit, (rms,): where the samples'
+            trapezoid sum underestimates the RMS current, its bound is lowered that much.
 
     Returns:
         The problem.
@@ -341,7 +344,8 @@ def build_problem(
         rows.add(ca.mtimes(ca.DM(con.matrix), x_hat) + ca.DM(con.offset) / scales.params,
                  0.0, np.inf, [(con.name, i) for i in range(con.matrix.shape[0])])
     w = ca.vertcat(x_hat, tf_hat, ca.vec(lifted_hat), ca.vec(running))
-    lbx, ubx = _variable_bounds(timing, scales, K, R, t_f_bounds, tight)
+    rms_tight = tight - (np.zeros(R) if rms_tighten is None else np.asarray(rms_tighten))
+    lbx, ubx = _variable_bounds(timing, scales, K, R, t_f_bounds, rms_tight)
     lbg, ubg = rows.bounds()
     opts: dict[str, Any] = {"print_time": False, "ipopt": dict(IPOPT_DEFAULTS)}
     if ipopt:
@@ -364,7 +368,7 @@ def build_problem(
 
 def _variable_bounds(
     timing: Timing, scales: Scales, K: int, R: int, t_f_bounds: tuple[float, float],
-    tight: float,
+    rms_tight: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Bounds of w = [x̂, t̂_f, Γ̂ (4 per sample), E (R per sample)]."""
     n = timing.n_params
@@ -377,7 +381,7 @@ def _variable_bounds(
     lifted_lo[0], lifted_hi[0] = 0.0, timing.gamma_end / scales.lifted[0]
     lifted_lo[1] = 0.0
     running_hi = np.full((R, K), np.inf)
-    running_hi[:, -1] = tight**2  # the running sums' last column: the RMS limits
+    running_hi[:, -1] = rms_tight**2  # the running sums' last column: the RMS limits
     lbx = np.concatenate([lo / scales.params, [t_f_bounds[0] / scales.t_f],
                           lifted_lo.ravel(order="F"), np.full(R * K, -np.inf)])
     ubx = np.concatenate([hi / scales.params, [t_f_bounds[1] / scales.t_f],

@@ -359,6 +359,7 @@ def _solve(
     ipopt: dict[str, Any] | None = None,
     tighten: np.ndarray | None = None,
     duals: _Solved | None = None,
+    rms_tighten: np.ndarray | None = None,
 ) -> _Solved:
     """Build and solve one problem; raise SolverError if IPOPT does not converge.
 
@@ -380,7 +381,7 @@ def _solve(
     try:
         problem = build_problem(
             dyn, timing, tau, ipopt=ipopt, t_f_bounds=t_f_bounds, report=report, backoff=backoff,
-            t_ref=float(t_f0), tighten=tighten,
+            t_ref=float(t_f0), tighten=tighten, rms_tighten=rms_tighten,
         )
     except RuntimeError as exc:
         text = str(exc)
@@ -492,6 +493,7 @@ def _check_and_fix(
     backoff = CHECK_MARGIN
     target = 1.0 - CHECK_MARGIN
     tighten = np.zeros((len(solved.problem.limits), solved.problem.tau.size))
+    rms_tighten = np.zeros(len(solved.problem.rms))
     totals = {"iterations": 0, "build": 0.0, "solve": 0.0}
     for round_ in range(opts.max_check_rounds + 1):
         problem = solved.problem
@@ -508,12 +510,14 @@ def _check_and_fix(
         if round_ == opts.max_check_rounds:
             break
         samples = problem.tau
-        if rms_excess.max(initial=-1.0) > opts.feasibility_tolerance:
+        if make_tau is None:
+            # The samples' trapezoid sum misjudges the RMS current by about the same ratio
+            # from one solve to the next: lower its bound by the excess the dense grid shows.
+            over = rms_excess > opts.feasibility_tolerance
+            rms_tighten = rms_tighten + np.where(over, rms_excess + CHECK_MARGIN, 0.0)
+        elif rms_excess.max(initial=-1.0) > opts.feasibility_tolerance:
             # The RMS quadrature is too coarse: halve every sample interval.
-            mids = 0.5 * (problem.tau[:-1] + problem.tau[1:])
-            extra = np.concatenate([extra, mids])
-            samples = np.unique(np.concatenate([samples, mids]))
-            tighten = np.zeros((len(problem.limits), samples.size))
+            extra = np.concatenate([extra, 0.5 * (problem.tau[:-1] + problem.tau[1:])])
         if make_tau is not None:
             extra = np.concatenate([extra, _new_samples(tau, excess - opts.feasibility_tolerance)])
             samples = make_tau(extra)
@@ -527,7 +531,7 @@ def _check_and_fix(
         same = samples is problem.tau  # only bounds change: the duals carry over
         solved = _solve(dyn, problem.timing, samples, solved.x, solved.t_f, opts, progress,
                         backoff, ipopt=WARM_IPOPT, tighten=tighten,
-                        duals=solved if same else None)
+                        duals=solved if same else None, rms_tighten=rms_tighten)
         totals["iterations"] += solved.iterations
         totals["build"] += solved.build_time_s
         totals["solve"] += solved.solve_time_s
