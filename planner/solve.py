@@ -8,6 +8,7 @@ independent verification of planner.verify. It never returns a plan that failed.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import logging
 import time
@@ -802,7 +803,7 @@ def plan(
         else:
             if progress:
                 progress("bound", {"t_f": bound.t_f})
-    accept = lambda out: _verified_plan(robot, path, dyn, opts, progress, out)  # noqa: E731
+    accept = functools.partial(_verified_plan, robot, path, dyn, opts, progress)
     if opts.method == "bspline":
         result = _plan_bspline(dyn, opts, progress, bound, warnings, accept)
     else:

@@ -301,3 +301,50 @@ def test_a_failing_bound_is_reported_with_the_verified_plan(scara, scara_path, s
     assert result.verification.ok
     assert result.lower_bound is None
     assert "toppra failed (test)" in result.extras["bound_error"]
+
+
+def test_a_failing_refinement_round_keeps_the_verified_plans_before_it(
+    scara, scara_path, scara_dyn, monkeypatch
+):
+    import planner.solve as solve_module
+
+    real = solve_module._solve
+    calls = {"n": 0}
+
+    def third_round_fails(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise SolverError("IPOPT did not converge (injected)", status="Maximum_Iterations")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(solve_module, "_solve", third_round_fails)
+    opts = PlanOptions(**QUICK, simulate=False)
+    result = plan(scara, scara_path, opts, dynamics=scara_dyn)
+    assert len(result.history) == 2  # the rounds before the failure
+    assert result.verification.ok
+    assert any("failed (Maximum_Iterations)" in w for w in result.warnings), result.warnings
+    assert result.t_f >= min(h["t_f"] for h in result.history) * (1 - 1e-9)
+
+
+def test_a_plan_failing_verification_gives_way_to_a_slower_verified_one(
+    scara, scara_path, scara_dyn, monkeypatch
+):
+    import planner.verify as verify_module
+
+    real = verify_module.verify
+    seen = []
+
+    def first_fails(p, *args, **kwargs):
+        rep = real(p, *args, **kwargs)
+        seen.append(p.t_f)
+        if len(seen) == 1:
+            rep.ok = False
+            rep.failures = ["injected failure"]
+        return rep
+
+    monkeypatch.setattr(verify_module, "verify", first_fails)
+    result = plan(scara, scara_path, PlanOptions(**QUICK, simulate=False), dynamics=scara_dyn)
+    assert len(seen) == 2 and seen[1] > seen[0]  # the fastest failed, the next one passed
+    assert result.t_f == seen[1]
+    assert result.verification.ok
+    assert any("kept a slower one" in w for w in result.warnings), result.warnings
