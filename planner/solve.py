@@ -520,7 +520,9 @@ def _check_and_fix(
             # The RMS quadrature is too coarse: halve every sample interval.
             extra = np.concatenate([extra, 0.5 * (problem.tau[:-1] + problem.tau[1:])])
         if make_tau is not None:
-            extra = np.concatenate([extra, _new_samples(tau, excess - opts.feasibility_tolerance)])
+            # Samples only where a bound itself is exceeded: the margin comes from the backoff.
+            beyond = np.max(np.abs(lim), axis=0) * target - 1.0 - opts.feasibility_tolerance
+            extra = np.concatenate([extra, _new_samples(tau, beyond)])
             samples = make_tau(extra)
             tighten = None
         else:
