@@ -186,14 +186,11 @@ def check_feasible_at_rest(dyn: PathDynamics) -> None:
             )
 
 
-def bspline_samples(timing: BSplineTiming, per_span: int, extra: np.ndarray | None) -> np.ndarray:
-    """Constraint samples: uniform in every knot span, plus extra samples."""
-    breaks = np.unique(timing.knots)
+def bspline_samples(timing: BSplineTiming, per_span: int) -> np.ndarray:
+    """Constraint samples: uniform in every knot span, and τ = 1."""
+    breaks = timing.breakpoints()
     pts = [np.linspace(a, b, per_span, endpoint=False) for a, b in itertools.pairwise(breaks)]
-    tau = np.concatenate([*pts, [1.0]])
-    if extra is not None and extra.size:
-        tau = np.concatenate([tau, extra])
-    return np.unique(np.clip(tau, 0.0, 1.0))
+    return np.unique(np.clip(np.concatenate([*pts, [1.0]]), 0.0, 1.0))
 
 
 def _limits_at(problem: Problem, x: np.ndarray, t_f: float, tau: np.ndarray
@@ -631,7 +628,7 @@ def _refine(
     totals = {"iterations": 0, "build": 0.0, "solve": 0.0}
     ipopt: dict[str, Any] = {}
     while True:
-        tau = bspline_samples(timing, opts.samples_per_span, None)
+        tau = bspline_samples(timing, opts.samples_per_span)
         try:
             solved = _solve(dyn, timing, tau, x, t_f, opts, progress, ipopt=ipopt)
         except SolverError as exc:
