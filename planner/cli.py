@@ -26,9 +26,9 @@ from typing import Any
 
 from planner import export
 from planner.errors import ConfigError, PlannerError, SolverError
-from planner.paths import make_path
+from planner.joint_paths import read_csv
 from planner.robot import find_config, load_robot
-from planner.solve import METHODS, PlanOptions
+from planner.solve import METHODS, PlanOptions, default_path
 from planner.solve import plan as make_plan
 
 log = logging.getLogger(__name__)
@@ -43,11 +43,17 @@ outputs (in --out, each written atomically; other files there are left alone):
   trajectory.csv  one header row; t, gamma and its 3 time derivatives, per joint
                   q, qd, qdd, qddd, tau, tau_d (and current, current_d, voltage for joints
                   with a drive), ee_x, ee_y, ee_z; SI units (s, rad, rad/s, ..., N m, A, V, m;
-                  gamma in the path's unit); first row t = 0, last row t = t_f
+                  gamma in the path's unit); first row t = 0, last row t = t_f (with
+                  --hold-to-grid: the next whole sample, the arm held at rest after t_f)
   report.json     t_f, solver status, limits with peaks and margins, verification, lower
                   bound and gap, model/drive/friction parameters, history, CSV units
   *.png           path, timing, joints, cartesian, drives (unless --no-plots)
   playback.html   offline browser playback (with --html)
+  FILE            ROS trajectory_msgs/JointTrajectory in YAML (with --joint-trajectory FILE)
+
+joint-space paths: path: {type: joint, points: [[q1, ...], ...]} in the YAML (rad, m for
+prismatic joints), or --joint-path FILE.csv (a header row naming the joints, one configuration
+per row); the curve through them is a quintic spline in the joint-space chord length.
 
 exit codes: 0 ok; 2 bad input or infeasible path; 3 the optimiser failed; 130 interrupted
 """
@@ -104,6 +110,14 @@ def build_parser() -> Parser:
         help="drive/friction/path YAML to use instead of the one beside the URDF",
     )
     p.add_argument(
+        "--joint-path",
+        type=Path,
+        metavar="CSV",
+        help="time this joint-space path instead of the YAML's path: a CSV with a header row "
+        "of joint names and one configuration per row (rad, m for prismatic joints); the "
+        "YAML's task and initial_configuration are then not used",
+    )
+    p.add_argument(
         "--method",
         choices=METHODS,
         default="bspline",
@@ -149,6 +163,19 @@ def build_parser() -> Parser:
         type=Path,
         metavar="DIR",
         help="output folder (default out/<robot>/)",
+    )
+    p.add_argument(
+        "--hold-to-grid",
+        action="store_true",
+        help="end trajectory.csv on the sample grid: hold the final rest up to the next whole "
+        "sample, so that every row lies on t = k/rate (for a controller streaming at --rate)",
+    )
+    p.add_argument(
+        "--joint-trajectory",
+        type=Path,
+        metavar="FILE",
+        help="also write the plan, sampled as the CSV, as a ROS trajectory_msgs/"
+        "JointTrajectory in YAML (readable without ROS)",
     )
     p.add_argument("--html", action="store_true", help="also write playback.html (offline)")
     p.add_argument(
@@ -306,6 +333,8 @@ def write_outputs(plan: Any, traj: Any, args: argparse.Namespace, out: Path) -> 
         from planner import viewer
 
         files.append(viewer.write_html(plan, traj, out / "playback.html"))
+    if args.joint_trajectory is not None:
+        files.append(export.write_joint_trajectory(traj, args.joint_trajectory))
     return files
 
 
@@ -328,9 +357,10 @@ def summary(plan: Any, files: list[Path], rate: float, rows: int, times: dict[st
         times: Wall-clock seconds of ``plan``, ``outputs`` and ``total``.
     """
     robot, path = plan.robot, plan.path
+    task = "none (joint path)" if path.kind == "joint" else "+".join(robot.task)
     lines = [
         f"model         {robot.name}: {robot.nq} joints ({', '.join(robot.joint_names)}), "
-        f"tool '{robot.tool_frame}', task {'+'.join(robot.task)}",
+        f"tool '{robot.tool_frame}', task {task}",
         f"              {robot.urdf_path} + {robot.config_path}",
         f"path          {path.kind}, gamma_f = {path.gamma_end:.6g} {path.unit}",
         f"t_f           {plan.t_f:.6g} s  ({plan.method} timing, status {plan.status}, "
@@ -347,6 +377,13 @@ def summary(plan: Any, files: list[Path], rate: float, rows: int, times: dict[st
         break_on_hyphens=False,
     )
     lines.append(f"verification  {_verification_text(plan.verification)}")
+    free = [j.name for j in robot.joints if j.acceleration_limit is None]
+    if free:
+        lines += textwrap.wrap(
+            f"{', '.join(free)} planned without an acceleration limit (add "
+            "acceleration_limit, rad/s^2, under joints: to bound it)",
+            width=100, initial_indent="no accel limit ", subsequent_indent=" " * 14,
+        )
     if plan.lower_bound is not None:
         gap = plan.gap
         lines.append(
@@ -379,7 +416,7 @@ def summary(plan: Any, files: list[Path], rate: float, rows: int, times: dict[st
     lines.append(
         f"files         {len(files)} in {files[0].parent}/ (CSV: {rows} rows at {rate:g} Hz)"
     )
-    lines += [f"              {f.name}" for f in files]
+    lines += [f"              {f.name if f.parent == files[0].parent else f}" for f in files]
     return "\n".join(lines)
 
 
@@ -408,10 +445,7 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     robot = load_robot(config)
     if args.config is not None:
         check_urdf(args.robot, robot.urdf_path, config)
-    path = make_path(
-        robot.path_config,
-        start_rotation=robot.tool_placement(robot.initial_configuration).rotation,
-    )
+    path = default_path(robot) if args.joint_path is None else read_csv(robot, args.joint_path)
     options = plan_options(args)
     out = args.out if args.out is not None else Path("out") / robot.name
     _prepare(out)
@@ -424,7 +458,7 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
             progress.close()
     times = {"plan": time.monotonic() - planning}
     writing = time.monotonic()
-    traj = result.sample(args.rate)
+    traj = result.sample(args.rate, hold_to_grid=args.hold_to_grid)
     files = write_outputs(result, traj, args, out)
     report_path = out / export.REPORT_FILE
     files.append(report_path)

@@ -189,6 +189,70 @@ def write_trajectory_csv(traj: Trajectory, robot: Robot, gamma_unit: str, path: 
     return atomic_write_text(path, csv_text(trajectory_columns(traj, robot, gamma_unit)))
 
 
+def _yaml_float(x: float) -> str:
+    """A float YAML 1.1 (PyYAML, hence ROS 2's tools) reads back as a float, exactly.
+
+    Python's shortest round-trip repr, with a ``.0`` where YAML 1.1 needs a dot (``1e-05`` or
+    ``3`` would read back as a string or an int).
+    """
+    text = repr(float(x))
+    mantissa, _, exponent = text.partition("e")
+    if "." not in mantissa and mantissa.lstrip("-").isdigit():
+        mantissa += ".0"
+    return mantissa + ("e" + exponent if exponent else "")
+
+
+def _duration(t: float) -> tuple[int, int]:
+    """A time (s, >= 0) as builtin_interfaces/Duration: whole seconds and nanoseconds."""
+    ns = round(t * 1e9)
+    return ns // 1_000_000_000, ns % 1_000_000_000
+
+
+def joint_trajectory_text(traj: Trajectory) -> str:
+    """The sampled plan as a ROS ``trajectory_msgs/JointTrajectory`` message in YAML.
+
+    The fields are the ROS 2 message's (``header``; ``joint_names``; ``points`` with
+    ``positions`` rad or m, ``velocities`` rad/s or m/s, ``accelerations`` rad/s² or m/s²,
+    ``effort`` N m or N (the drive torque T_c), ``time_from_start`` as ``sec``/``nanosec``),
+    so that ``yaml.safe_load`` gives the mapping ``ros2 topic pub`` or a rosbag writer takes;
+    no ROS installation is needed to write or read it. Floats round-trip exactly.
+
+    Args:
+        traj: The sampled plan (its rows become the points, in order).
+
+    Returns:
+        The YAML text.
+    """
+
+    def flow(values: np.ndarray) -> str:
+        return "[" + ", ".join(_yaml_float(v) for v in values) + "]"
+
+    lines = [
+        "# trajectory_msgs/msg/JointTrajectory from planner: positions rad (m), velocities",
+        "# rad/s (m/s), accelerations rad/s^2 (m/s^2), effort N m (N)",
+        "header:",
+        "  stamp: {sec: 0, nanosec: 0}",
+        "  frame_id: ''",
+        "joint_names: [" + ", ".join(f"'{n}'" for n in traj.joint_names) + "]",
+        "points:",
+    ]
+    for k in range(traj.t.size):
+        sec, nanosec = _duration(float(traj.t[k]))
+        lines += [
+            f"  - positions: {flow(traj.q[k])}",
+            f"    velocities: {flow(traj.qd[k])}",
+            f"    accelerations: {flow(traj.qdd[k])}",
+            f"    effort: {flow(traj.torque[k])}",
+            f"    time_from_start: {{sec: {sec}, nanosec: {nanosec}}}",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def write_joint_trajectory(traj: Trajectory, path: Path) -> Path:
+    """Write :func:`joint_trajectory_text` atomically."""
+    return atomic_write_text(path, joint_trajectory_text(traj))
+
+
 def jsonable(value: Any) -> Any:
     """Convert numpy scalars and arrays, dataclasses, paths and tuples into JSON types.
 
@@ -295,6 +359,10 @@ def report_dict(
         "model": robot_parameters(plan.robot),
         "history": plan.history,
     }
+    if plan.path.kind == "joint":
+        # The start is the joint path's first configuration; no task is solved for.
+        out["model"]["task"] = []
+        out["model"]["initial_configuration"] = plan.dynamics.joint_path.q[0]
     sim = plan.extras.get("simulation")
     if sim is not None:
         out["simulation"] = {

@@ -69,6 +69,9 @@ class JointPath:
         residual: Largest tool error over the grid (m, or rad for orientation rows).
         sigma_min: Smallest singular value of the (extended) task Jacobian per node (N,).
         null_rows: The extension rows C for a redundant arm (k, nq), or None.
+        options: The grid and the inverse kinematics' tolerances.
+        given: The joint-space path (planner.joint_paths.JointSpacePath) when q(γ) was given
+            rather than found by inverse kinematics; None for a tool path.
     """
 
     gamma: np.ndarray
@@ -83,6 +86,7 @@ class JointPath:
     sigma_min: np.ndarray
     null_rows: np.ndarray | None = None
     options: IKOptions = field(default_factory=IKOptions)
+    given: Any = None
 
 
 class TaskMap:

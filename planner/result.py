@@ -182,16 +182,25 @@ class Plan:
         # Round-off can push γ a hair outside [0, γ_f]; the tables are defined on it.
         return [np.clip(g, 0.0, self.dynamics.gamma_end), gd, gdd, gddd]
 
-    def sample(self, rate: float = 1000.0) -> Trajectory:
+    def sample(self, rate: float = 1000.0, hold_to_grid: bool = False) -> Trajectory:
         """The plan sampled at a fixed rate: t = k / rate, and a last sample at t = t_f.
 
         Args:
             rate: Samples per second (Hz).
+            hold_to_grid: Instead of the last sample at t_f, hold the final rest up to the
+                next whole sample, so that every sample lies on t = k / rate (what a
+                controller streaming at that rate plays); the held rows are at rest (zero
+                speed, acceleration and jerk) with the holding torques and drive signals.
 
         Returns:
-            The trajectory (its last interval is shorter unless t_f is a multiple of 1/rate).
+            The trajectory (unless held to the grid, its last interval is shorter unless t_f
+            is a multiple of 1/rate).
         """
-        t = np.arange(int(np.floor(self.t_f * rate * (1 + 1e-12))) + 1) / rate
+        steps = self.t_f * rate
+        if hold_to_grid:
+            t = np.arange(int(np.ceil(steps * (1 - 1e-12))) + 1) / rate
+            return self.sample_at(t)
+        t = np.arange(int(np.floor(steps * (1 + 1e-12))) + 1) / rate
         if self.t_f - t[-1] > 1e-9 / rate:
             t = np.append(t, self.t_f)
         else:
@@ -231,9 +240,11 @@ class Plan:
         nq = self.robot.nq
         qd, qdd, qddd = (np.asarray(out[k]).T for k in ("qd", "qdd", "qddd"))
         if kinematics:
-            q = exact_configurations(
-                self.robot, self.dynamics.joint_path, self.path.sample(g), v["q"].T
-            )
+            jp = self.dynamics.joint_path
+            if jp.given is not None:
+                q = jp.given.joints(g)[0]
+            else:
+                q = exact_configurations(self.robot, jp, self.path.sample(g), v["q"].T)
             ee, ee_d, ee_dd, ee_ddd = self._tool_motion(q, qd, qdd, qddd)
         else:
             q = v["q"].T.copy()

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from planner.config import check_keys, number, read_yaml, section, vector
+from planner.config import check_keys, is_finite_number, number, read_yaml, section, vector
 from planner.drives import Drive, read_drive
 from planner.errors import ConfigError, ModelError, did_you_mean
 from planner.friction import Contact, JointFriction, read_contact, read_friction
@@ -176,7 +176,7 @@ class Robot:
         """A human-readable multi-line description: joints, limits, drives, masses."""
         lines = [
             f"robot {self.name}: {self.model.nq} joints, tool frame '{self.tool_frame}', "
-            f"task {'+'.join(self.task)}",
+            f"task {'+'.join(self.task) or 'none (joint path)'}",
             f"  URDF {self.urdf_path}",
         ]
         masses = self.masses()
@@ -502,7 +502,15 @@ def load_robot(config_path: str | Path) -> Robot:
             f"tool_frame '{tool_frame}' is not a frame of {urdf_path.name}; "
             f"{did_you_mean(str(tool_frame), frames)}"
         )
-    task = _read_task(cfg, model.nq)
+    path_cfg = section(cfg, "path", "")
+    joint_space = path_cfg.get("type") == "joint"
+    if joint_space and "task" in cfg:
+        raise ConfigError(
+            f"task: {cfg['task']!r} is set but path.type is joint: a joint path fixes every "
+            "joint itself and the task applies to tool paths only; remove task:"
+        )
+    # A joint path has no task: nothing is solved for, q(γ) is given.
+    task = [] if joint_space else _read_task(cfg, model.nq)
 
     joint_names = list(model.names)[1:]
     joints_cfg = section(cfg, "joints", "")
@@ -536,14 +544,16 @@ def load_robot(config_path: str | Path) -> Robot:
             f"initial_configuration has {len(q0)} entries; expected {model.nq} ({q_units}), "
             f"one per joint in order: {', '.join(j.name for j in joints)}"
         )
+    given = q0 is not None
+    if not given and joint_space:
+        q0 = _first_point(path_cfg, model.nq)  # its range is the path's to check
     q0 = np.array(q0) if q0 is not None else pin.neutral(model)
-    for j in joints:
+    for j in joints if given or not joint_space else []:
         if not j.lower <= q0[j.index] <= j.upper:
             raise ConfigError(
                 f"initial_configuration: joint '{j.name}' = {q0[j.index]:.6g} {j.unit} lies "
                 f"outside its range [{j.lower:.6g}, {j.upper:.6g}] {j.unit}; give a value inside"
             )
-    path_cfg = section(cfg, "path", "")
     if path_cfg.get("orientation") is not None and task != ["pose"]:
         raise ConfigError(
             f"path.orientation is set but task: {'+'.join(task)} follows the tool's position "
@@ -569,6 +579,18 @@ def load_robot(config_path: str | Path) -> Robot:
     )
     log.info("loaded %s: %d joints from %s", robot.name, robot.nq, urdf_path)
     return robot
+
+
+def _first_point(path_cfg: dict[str, Any], nq: int) -> list[float] | None:
+    """A joint path's first configuration, if it is nq numbers, else None.
+
+    (The path's own parser then reports what is wrong with it.)
+    """
+    points = path_cfg.get("points")
+    first = points[0] if isinstance(points, list) and points else None
+    if isinstance(first, list) and len(first) == nq and all(is_finite_number(x) for x in first):
+        return [float(x) for x in first]
+    return None
 
 
 def find_config(path: str | Path) -> Path:

@@ -18,8 +18,10 @@ from typing import Any
 
 import numpy as np
 
+from planner import joint_paths
 from planner.dynamics import PathDynamics, build_path_dynamics
 from planner.errors import ConfigError, InfeasibleError, PlannerError, SolverError
+from planner.joint_paths import JointSpacePath
 from planner.kinematics import IKOptions, solve_joint_path
 from planner.paths import Path, make_path
 from planner.problem import Problem, build_problem, quadrature_weights
@@ -47,6 +49,11 @@ WARM_IPOPT = {"bound_push": 1e-8, "bound_frac": 1e-8}
 #: (feasible, on its active bounds), which IPOPT's default bound push would move by 1 % of
 #: each variable's range; and an iteration cap, since a round that stalls is dropped anyway.
 REFINE_IPOPT = {"bound_push": 1e-8, "bound_frac": 1e-8, "max_iter": 300}
+#: A refinement round may take this many times the previous round's IPOPT time (at least
+#: ROUND_TIME_MIN_S): a warm start that the barrier throws far from the optimum can make
+#: every iteration slow (ill-conditioned KKT systems), and the round is dropped anyway.
+ROUND_TIME_FACTOR = 3.0
+ROUND_TIME_MIN_S = 10.0
 
 
 @dataclass
@@ -614,8 +621,8 @@ def _refine(
     """Solve, split the spans where resolution pays, re-solve warm; every solution kept.
 
     Stops when t_f improves by less than refine_tolerance, the next family would exceed
-    max_control_points, or a round fails (its failure is added to ``warnings``; the rounds
-    before it stand).
+    max_control_points, or a round fails or overruns its time budget (ROUND_TIME_FACTOR; the
+    failure is added to ``warnings``; the rounds before it stand).
 
     Returns:
         The solutions (in order), the history rows, and totals (iterations, build, solve).
@@ -657,7 +664,8 @@ def _refine(
         finer = _with_knots(timing, new)
         x, t_f = timing.transfer(solved.x, finer), solved.t_f
         timing = finer
-        ipopt = dict(REFINE_IPOPT)
+        budget = max(ROUND_TIME_MIN_S, ROUND_TIME_FACTOR * solved.solve_time_s)
+        ipopt = {**REFINE_IPOPT, "max_wall_time": budget}
     return solutions, history, totals
 
 
@@ -738,28 +746,35 @@ def _plan_paper(dyn: PathDynamics, opts: PlanOptions, progress: Progress | None)
 
 
 def prepare(
-    robot: Robot, path: Path, opts: PlanOptions, progress: Progress | None = None
+    robot: Robot, path: Path | JointSpacePath, opts: PlanOptions, progress: Progress | None = None
 ) -> PathDynamics:
     """Joint path and dynamics tables on the γ grid."""
     start = time.perf_counter()
-    jp = solve_joint_path(robot, path, IKOptions(nodes=opts.nodes))
+    ik = IKOptions(nodes=opts.nodes)
+    # A joint-space path is tabulated as given; a tool path by inverse kinematics.
+    if isinstance(path, JointSpacePath):
+        jp = path.tabulate(ik)
+    else:
+        jp = solve_joint_path(robot, path, ik)
     dyn = build_path_dynamics(robot, jp)
     if progress:
         progress("tabulate", {"nodes": opts.nodes, "time_s": time.perf_counter() - start})
     return dyn
 
 
-def default_path(robot: Robot) -> Path:
-    """The path the robot's YAML declares."""
-    start = robot.tool_placement(robot.initial_configuration).rotation
+def default_path(robot: Robot) -> Path | JointSpacePath:
+    """The path the robot's YAML declares: a tool path, or a joint path (``type: joint``)."""
     if not robot.path_config:
         raise ConfigError(f"{robot.config_path}: no 'path:' section; declare the tool's path")
+    if robot.path_config.get("type") == "joint":
+        return joint_paths.from_config(robot, robot.path_config)
+    start = robot.tool_placement(robot.initial_configuration).rotation
     return make_path(robot.path_config, start_rotation=start)
 
 
 def plan(
     robot: Robot,
-    path: Path | None = None,
+    path: Path | JointSpacePath | None = None,
     options: PlanOptions | None = None,
     progress: Progress | None = None,
     dynamics: PathDynamics | None = None,
@@ -768,7 +783,8 @@ def plan(
 
     Args:
         robot: The robot.
-        path: The tool path; by default the one the robot's YAML declares.
+        path: The tool path, or a joint path (planner.joint_paths); by default the one the
+            robot's YAML declares.
         options: Method and numerical options.
         progress: Called as progress(stage, info) with stage in tabulate, solve, refine,
             verify, bound.

@@ -153,8 +153,10 @@ class DirectModel:
         self.plan = plan
         self.robot = robot
         self.model = robot.model
-        self.tm = TaskMap.for_joint_path(robot, plan.dynamics.joint_path)
-        self.data = self.tm.data
+        # A joint-space path gives q(γ) itself; a tool path's q is found by Newton.
+        self.given = plan.dynamics.joint_path.given
+        self.tm = None if self.given else TaskMap.for_joint_path(robot, plan.dynamics.joint_path)
+        self.data = self.tm.data if self.tm else self.model.createData()
         self.opts = plan.dynamics.joint_path.options
         self.fid = robot.tool_frame_id
         self.nq = robot.nq
@@ -225,7 +227,7 @@ class DirectModel:
         out["tool_a"] = sample.ddp * gd_**2 + sample.dp * gdd_
         out["tool_j"] = sample.dddp * gd_**3 + 3 * sample.ddp * (gd * gdd)[:, None] \
             + sample.dp * gddd_
-        lin_rows = [r for r in robot.task_rows if r < 3]
+        lin_rows = [r for r in robot.task_rows if r < 3] if self.tm else [0, 1, 2]
         out["tool_error"] = np.linalg.norm((sample.p - tool_p)[:, lin_rows], axis=1)
         out["orientation_error"] = (
             np.zeros(K) if tool_R is None else _rotation_angle(tool_R, sample.rotation)
@@ -257,6 +259,8 @@ class DirectModel:
         Raises:
             KinematicsError: If Newton does not reach the path at an instant.
         """
+        if self.given is not None:
+            return self._given_joint_path(g)
         robot, data, tm, fid, opts = self.robot, self.data, self.tm, self.fid, self.opts
         K, nq = g.size, self.nq
         pose = robot.is_pose_task
@@ -300,6 +304,15 @@ class DirectModel:
             if pose:
                 tool_R[k] = M_tool.rotation
         return q, d1, d2, d3, tool_p, tool_R
+
+    def _given_joint_path(self, g: np.ndarray) -> tuple[Any, ...]:
+        """q(γ) and its derivatives from the joint-space path itself, and the tool there (FK)."""
+        q, d1, d2, d3 = self.given.joints(g)
+        tool_p = np.empty((g.size, 3))
+        for k in range(g.size):
+            pin.framesForwardKinematics(self.model, self.data, q[k])
+            tool_p[k] = self.data.oMf[self.fid].translation
+        return q, d1, d2, d3, tool_p, None
 
     def _dynamics(
         self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, qddd: np.ndarray

@@ -4,14 +4,29 @@
 # Limits: all from the URDF (panda.urdf, <limit>): position ranges, e.g. panda_joint4 in
 # [-3.0718, -0.0698] rad and panda_joint6 in [-0.0175, 3.7525] rad; speeds 2.175 rad/s
 # (joints 1-4) and 2.61 rad/s (joints 5-7); efforts 87 N m (joints 1-4) and 12 N m
-# (joints 5-7). No velocity_limit is given here, so the URDF's speeds apply. The URDF gives no
-# acceleration or jerk limits; none are imposed (add acceleration_limit, rad/s^2, and
-# jerk_limit, rad/s^3, per joint under joints: to model the controller's limits).
+# (joints 5-7). No velocity_limit is given here, so the URDF's speeds apply.
+# Acceleration and jerk limits (not in the URDF) are Franka's published joint-space limits:
+# Franka Control Interface documentation, "Robot and interface specifications", limits for
+# Panda (frankaemika.github.io/docs/control_parameters.html; the same values are libfranka's
+# kMaxJointAcceleration and kMaxJointJerk in rate_limiting.h):
+#   q_ddot max = 15, 7.5, 10, 12.5, 15, 20, 20 rad/s^2 (joints 1-7)
+#   q_dddot max = 7500, 3750, 5000, 6250, 7500, 10000, 10000 rad/s^3 (joints 1-7)
+# (Franka's torque-rate limit, 1000 N m/s, is not modelled: it applies to the commanded torque
+# of its torque interface.)
 # Drives: none. Franka publishes no motor/gear data (R, L, K_m, K_b, N), so each joint is
 # limited by its URDF effort (|T_c| <= effort, N m) and speed only, with no rotor inertia
 # (armature 0 kg m^2). Friction: none (not in the URDF); no tool contact.
 urdf: package:example-robot-data/robots/panda_description/urdf/panda.urdf
 tool_frame: panda_hand_tcp    # the hand's tool centre point, 0.1034 m beyond the flange
+
+joints:
+  panda_joint1: {acceleration_limit: 15.0, jerk_limit: 7500.0}    # rad/s^2, rad/s^3
+  panda_joint2: {acceleration_limit: 7.5, jerk_limit: 3750.0}     # rad/s^2, rad/s^3
+  panda_joint3: {acceleration_limit: 10.0, jerk_limit: 5000.0}    # rad/s^2, rad/s^3
+  panda_joint4: {acceleration_limit: 12.5, jerk_limit: 6250.0}    # rad/s^2, rad/s^3
+  panda_joint5: {acceleration_limit: 15.0, jerk_limit: 7500.0}    # rad/s^2, rad/s^3
+  panda_joint6: {acceleration_limit: 20.0, jerk_limit: 10000.0}   # rad/s^2, rad/s^3
+  panda_joint7: {acceleration_limit: 20.0, jerk_limit: 10000.0}   # rad/s^2, rad/s^3
 
 # The gripper's two prismatic finger joints are removed from the model, held closed.
 locked_joints:

@@ -5,6 +5,17 @@
 # (elbow +-pi rad), speeds 3.15 rad/s (shoulder_pan, shoulder_lift, elbow) and 3.2 rad/s
 # (wrist_1..3), efforts 150 N m (first three) and 28 N m (wrist). No velocity_limit is given
 # here, so the URDF's speeds apply.
+# Acceleration and jerk (the URDF has none; Universal Robots publish none: "acceleration limits
+# are not publicly available", ur_description config/ur5/joint_limits.yaml, which cites the UR5
+# CB3 user manual):
+# - acceleration_limit 5.0 rad/s^2 on every joint: the value of Universal Robots' ROS 2 driver
+#   (Universal_Robots_ROS2_Driver, ur_moveit_config/config/joint_limits.yaml, max_acceleration:
+#   5.0 for every joint, "chosen conservatively" for MoveIt's time parameterisation, since the
+#   robot itself limits torques only).
+# - jerk_limit 1250 rad/s^3 on every joint: none is published; this is MoveIt's convention
+#   (moveit_resources panda_moveit_config joint_limits.yaml: max_jerk = (a_max - a_min) / dt, the
+#   acceleration swinging across its range within one controller cycle) with dt = 8 ms, the
+#   UR5 (CB3) controller's 125 Hz cycle: (5 - (-5)) / 0.008 = 1250 rad/s^3.
 # Drives: none. Universal Robots publish no motor/gear data (R, L, K_m, K_b, N) for the UR5,
 # and inventing them would make voltage and current limits fiction; without a drive section a
 # joint is limited by its URDF effort (|T_c| <= effort, N m) and speed only, with no rotor
@@ -13,6 +24,13 @@
 urdf: package:example-robot-data/robots/ur_description/urdf/ur5_robot.urdf
 tool_frame: tool0             # the flange frame at the end of wrist_3_link
 task: pose                    # 6 task rows (position + orientation) on 6 joints: square
+joints:
+  shoulder_pan_joint: {acceleration_limit: 5.0, jerk_limit: 1250.0}    # rad/s^2, rad/s^3
+  shoulder_lift_joint: {acceleration_limit: 5.0, jerk_limit: 1250.0}   # rad/s^2, rad/s^3
+  elbow_joint: {acceleration_limit: 5.0, jerk_limit: 1250.0}           # rad/s^2, rad/s^3
+  wrist_1_joint: {acceleration_limit: 5.0, jerk_limit: 1250.0}         # rad/s^2, rad/s^3
+  wrist_2_joint: {acceleration_limit: 5.0, jerk_limit: 1250.0}         # rad/s^2, rad/s^3
+  wrist_3_joint: {acceleration_limit: 5.0, jerk_limit: 1250.0}         # rad/s^2, rad/s^3
 
 # q at gamma = 0, rad: shoulder_pan 0.3, shoulder_lift -1.2, elbow 1.5 (bent, far from the
 # elbow-straight singularity at 0), wrist_1 -1.9, wrist_2 -1.57 (about -pi/2: wrist_1 and
