@@ -8,7 +8,9 @@ callback that timestamps its stages) or a peer library on the same input. It mea
    Ruckig's exact 1-DoF optimum);
 2. rail moves of growing length against Ruckig;
 3. the SCARA's cost growth with the path (spiral length, a line, an arc) and the node count;
-4. peak memory (tracemalloc of one SCARA ``plan()``, max RSS after each section);
+4. joint-space paths against toppra: its own problem (speed and acceleration only) and the
+   UR5 through five configurations under all its limits;
+5. peak memory (tracemalloc of one SCARA ``plan()``, max RSS after each section);
 
 and writes BENCHMARKS.md (``--out``) with the machine, the load, one table per measurement and
 a short reading generated from the numbers. ``--repeat N`` repetitions (default 3) give
@@ -48,6 +50,7 @@ import yaml
 
 import planner
 from planner.bound import TablePath, profile_time
+from planner.joint_paths import read_csv
 from planner.solve import default_path
 
 log = logging.getLogger("bench")
@@ -65,6 +68,11 @@ TOPPRA_GRID = 1000
 NO_ACCEL = 1e12
 #: Ruckig calculate() calls per timed batch, and batches (the median batch mean is reported).
 RUCKIG_CALLS, RUCKIG_BATCHES = 1000, 5
+#: Section 4: (label, YAML, joint-path CSV or None for the YAML's own joint path).
+JOINT_CASES = [
+    ("free arm, speed + acceleration", "tests/data/free_joint_path.yaml", None),
+    ("UR5, 5 configurations", "robots/ur5.yaml", "robots/ur5_joint_path.csv"),
+]
 #: Phases of plan(), in order; optimisation is refinement + dense check.
 PHASES = ("tabulation", "bound", "optimisation", "verification", "simulation", "other")
 
@@ -196,11 +204,12 @@ class PlanRun:
     error: str = ""
 
 
-def plan_once(robot: planner.Robot, options: planner.PlanOptions) -> PlanRun:
-    """plan(robot, options, progress=StageClock) on the robot's YAML path."""
+def plan_once(robot: planner.Robot, options: planner.PlanOptions,
+              path: Any | None = None) -> PlanRun:
+    """plan(robot, path, options, progress=StageClock); by default on the YAML's path."""
     clock = StageClock()
     try:
-        result = planner.plan(robot, options=options, progress=clock)
+        result = planner.plan(robot, path, options=options, progress=clock)
     except planner.PlannerError as exc:
         return PlanRun(None, clock.phases(time.perf_counter()),
                        f"{type(exc).__name__}: {str(exc).split(';')[0]}")
@@ -208,9 +217,9 @@ def plan_once(robot: planner.Robot, options: planner.PlanOptions) -> PlanRun:
 
 
 def plan_runs(robot: planner.Robot, options: planner.PlanOptions, repeat: int,
-              label: str) -> Runs:
+              label: str, path: Any | None = None) -> Runs:
     """Repeated plan() runs (a failure is deterministic and not repeated)."""
-    return measure(lambda: plan_once(robot, options), repeat, f"{label} plan()",
+    return measure(lambda: plan_once(robot, options, path), repeat, f"{label} plan()",
                    stop=lambda run: run.plan is None)
 
 
@@ -430,6 +439,7 @@ class Results:
     rails: list[CaseResult] = field(default_factory=list)
     scara: list[CaseResult] = field(default_factory=list)
     scara_nodes: list[CaseResult] = field(default_factory=list)
+    joint: list[ArmResult] = field(default_factory=list)
     tracemalloc_peak_mib: float = float("nan")
     tracemalloc_wall_s: float = float("nan")
     rss_mib: dict[str, float] = field(default_factory=dict)
@@ -441,10 +451,11 @@ def path_label(robot: planner.Robot) -> str:
     return f"{path.kind}, {path.gamma_end:.4g} {path.unit}"
 
 
-def arm_result(name: str, robot: planner.Robot, cfg: Config, rail: float | None) -> ArmResult:
-    """Section 1 for one robot: default plan(), then toppra (and Ruckig) on its path."""
-    out = ArmResult(name, path_label(robot), plan_runs(robot, planner.PlanOptions(), cfg.repeat,
-                                                        name))
+def arm_result(name: str, robot: planner.Robot, cfg: Config, rail: float | None,
+               path: Any | None = None) -> ArmResult:
+    """Section 1 (and 4) for one robot: default plan(), then toppra (and Ruckig) on its path."""
+    label = path_label(robot) if path is None else f"{path.kind}, {path.gamma_end:.4g} {path.unit}"
+    out = ArmResult(name, label, plan_runs(robot, planner.PlanOptions(), cfg.repeat, name, path))
     done = ok_plan(out.plans)
     if done is not None:
         out.toppra = measure(lambda: toppra_once(robot, done.dynamics), cfg.toppra_runs,
@@ -459,6 +470,16 @@ def run_arms(cfg: Config, tmp: Path) -> list[ArmResult]:
     out = [arm_result(name, planner.load_robot(ROOT / yml), cfg, None) for name, yml in cfg.arms]
     out.append(arm_result(f"rail {cfg.rail_long:g} m", rail_robot(tmp, cfg.rail_long), cfg,
                           cfg.rail_long))
+    return out
+
+
+def run_joint_paths(cfg: Config) -> list[ArmResult]:
+    """Section 4: joint-space paths, default plan() and toppra on the same joint path."""
+    out = []
+    for name, yml, csv_file in JOINT_CASES:
+        robot = planner.load_robot(ROOT / yml)
+        path = read_csv(robot, ROOT / csv_file) if csv_file else None
+        out.append(arm_result(name, robot, cfg, None, path))
     return out
 
 
@@ -496,7 +517,7 @@ def run_scara(cfg: Config, tmp: Path) -> tuple[list[CaseResult], list[CaseResult
 
 
 def run_memory(cfg: Config, res: Results) -> None:
-    """Section 4: tracemalloc peak of one SCARA plan() (last: tracing slows allocations)."""
+    """Section 5: tracemalloc peak of one SCARA plan() (last: tracing slows allocations)."""
     scara = planner.load_robot(ROOT / "robots" / "scara.yaml")
     tracemalloc.start()
     t0 = time.perf_counter()
@@ -523,8 +544,10 @@ def run_benchmarks(cfg: Config) -> Results:
         res.rss_mib["2. rail vs Ruckig"] = max_rss_mib()
         res.scara, res.scara_nodes = run_scara(cfg, tmp)
         res.rss_mib["3. SCARA cost growth"] = max_rss_mib()
+        res.joint = run_joint_paths(cfg)
+        res.rss_mib["4. joint paths vs toppra"] = max_rss_mib()
         run_memory(cfg, res)
-        res.rss_mib["4. tracemalloc plan()"] = max_rss_mib()
+        res.rss_mib["5. tracemalloc plan()"] = max_rss_mib()
     res.wall_s = time.perf_counter() - wall0
     res.cpu_s = time.process_time() - cpu0
     res.others_during = (machine_busy_s() - busy0 - res.cpu_s) / res.wall_s
@@ -827,9 +850,9 @@ def scara_section(res: Results) -> list[str]:
 
 
 def memory_section(res: Results) -> list[str]:
-    """Section 4: tracemalloc peak and max RSS."""
+    """Section 5: tracemalloc peak and max RSS."""
     return [
-        "## 4. Peak memory",
+        "## 5. Peak memory",
         f"tracemalloc peak of one SCARA `plan()` ({res.config.memory_label}, tabulation "
         f"included), run last: **{res.tracemalloc_peak_mib:.1f} MiB** of Python-level "
         "allocations (numpy arrays included; CasADi's, IPOPT's and Pinocchio's C++ heaps are "
@@ -839,6 +862,37 @@ def memory_section(res: Results) -> list[str]:
         "to the end of that section, interpreter and libraries included):",
         table(["after section", "max RSS"], [[k, f"{v:.0f} MiB"] for k, v in
                                              res.rss_mib.items()]),
+    ]
+
+
+def _joint_row(a: ArmResult) -> list[str]:
+    p, tp = ok_plan(a.plans), a.toppra
+    if p is None or tp is None:
+        return [a.name, a.path, failed(a.plans), *["–"] * 7]
+    t = tp.last
+    return [a.name, a.path, f"{p.t_f:.6g}", t.constraints, f"{t.t_f:.6g}",
+            pct(p.t_f / t.t_f - 1), pct(p.gap), ", ".join(p.active_limits[:4])
+            + (" …" if len(p.active_limits) > 4 else ""), fmt(a.plans.wall_s),
+            fmt(ratio(a.plans.wall_s, tp.wall_s))]
+
+
+def joint_section(res: Results) -> list[str]:
+    """Section 4: joint-space paths against toppra."""
+    return [
+        "## 4. Joint-space paths against toppra",
+        "`plan(robot, path, progress=cb)` with the default `PlanOptions()` (simulation "
+        "included) on a joint-space path, and toppra's plain solve of section 1 on the same "
+        "joint path. *free arm*: `tests/data/free_joint_path.yaml` (the SCARA's kinematics, "
+        "efforts 1e5 N m so torque never binds; |q̇| ≤ 1.5, 2 rad/s, |q̈| ≤ 3, 4 rad/s²) through "
+        "five configurations: toppra's own problem, where toppra is the optimum (up to its grid) "
+        "and *vs toppra* is what our rest-to-rest ends (zero acceleration and jerk) and the "
+        "B-spline cost. *UR5*: `robots/ur5.yaml` with `robots/ur5_joint_path.csv`, under all "
+        "its limits (acceleration 5 rad/s², jerk 1250 rad/s³, efforts); there toppra ignores "
+        "the jerk limit, so its t_f is lower than any plan that meets it.",
+        table(["case", "path", "t_f s", "toppra constraints", "toppra t_f s", "vs toppra",
+               "gap to bound", "active limits", "plan() s", "plan() / toppra"],
+              [_joint_row(a) for a in res.joint]),
+        *warning_notes([(a.name, a.plans) for a in res.joint]),
     ]
 
 
@@ -939,7 +993,8 @@ def reading(res: Results) -> list[str]:
 def build_report(res: Results, argv: list[str]) -> str:
     """The BENCHMARKS.md text."""
     parts = [*header(res, argv), *machine_section(res), *arms_section(res),
-             *rails_section(res), *scara_section(res), *memory_section(res), *reading(res)]
+             *rails_section(res), *scara_section(res), *joint_section(res),
+             *memory_section(res), *reading(res)]
     return "\n\n".join(parts) + "\n"
 
 

@@ -135,15 +135,27 @@ def test_yaml_names_the_installed_urdf(arm: Robot) -> None:
         assert all(f not in names for f in FINGERS)  # locked, removed from q
 
 
-def test_limits_come_from_the_urdf(arm: Robot) -> None:
+#: The makers' published joint acceleration (rad/s²) and jerk (rad/s³) limits, as the YAMLs
+#: cite them: Franka's "Robot and interface specifications" for the Panda; for the UR5,
+#: Universal Robots' ROS 2 driver's MoveIt value and the jerk that swings it in one 8 ms cycle.
+PUBLISHED = {
+    "ur5": ([5.0] * 6, [1250.0] * 6),
+    "panda": ([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0],
+              [7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0]),
+}
+
+
+def test_limits_come_from_the_urdf_and_the_published_values(arm: Robot) -> None:
     ref = urdf_limits(URDFS[arm.name])
     raw = yaml.safe_load((ROBOTS / f"{arm.name}.yaml").read_text())
+    accel, jerk = PUBLISHED[arm.name]
     for j in arm.joints:
         lim = ref[j.name]
         assert (j.lower, j.upper) == (lim["lower"], lim["upper"])
         assert j.velocity_limit == lim["velocity"]  # rad/s, no velocity_limit in the YAML
         assert j.torque_limit == lim["effort"]  # N m: no drive, so the URDF effort
-        assert j.drive is None and j.acceleration_limit is None and j.jerk_limit is None
+        assert j.drive is None
+        assert (j.acceleration_limit, j.jerk_limit) == (accel[j.index], jerk[j.index])
         assert j.friction.coulomb == 0.0 and j.friction.viscous == 0.0
         assert "velocity_limit" not in (raw.get("joints") or {}).get(j.name, {})
     assert arm.contact.force == 0.0

@@ -33,25 +33,21 @@ from planner.solve import default_path
 
 UR5_YAML = ROOT / "robots" / "ur5.yaml"
 UR5_CSV = ROOT / "robots" / "ur5_joint_path.csv"
-#: Configurations of the free arm (tests/data/bound_free_arm.urdf), rad.
-FREE_POINTS = [[0.5, 0.5], [1.4, 1.3], [2.3, 0.9], [3.2, 1.9], [3.9, 1.2]]
+FREE_YAML = DATA / "free_joint_path.yaml"
 
 
-def free_arm(tmp: Path, accel: tuple[float, float] | None = (3.0, 4.0),
-             points: list | None = None, **extra: object) -> Robot:
-    """The speed-limited free arm on a joint path, with acceleration limits (rad/s²)."""
-    joints = {"shoulder": {"velocity_limit": 1.5}, "elbow": {"velocity_limit": 2.0}}
-    if accel is not None:
-        joints["shoulder"]["acceleration_limit"] = accel[0]
-        joints["elbow"]["acceleration_limit"] = accel[1]
-    cfg = {
-        "urdf": str(DATA / "bound_free_arm.urdf"),
-        "tool_frame": "pen_tip",
-        "joints": joints,
-        "path": {"type": "joint", "points": points if points is not None else FREE_POINTS},
-        **extra,
-    }
+def free_arm(tmp: Path, points: list | None = None, **extra: object) -> Robot:
+    """The free arm of tests/data/free_joint_path.yaml, its points replaced or other
+    top-level keys added."""
+    cfg = yaml.safe_load(FREE_YAML.read_text())
+    cfg["urdf"] = str(DATA / cfg["urdf"])
+    if points is not None:
+        cfg["path"]["points"] = points
+    cfg.update(extra)
     return load_robot(write_config(tmp, cfg, "free_joint.yaml"))
+
+
+FREE_POINTS = yaml.safe_load(FREE_YAML.read_text())["path"]["points"]
 
 
 @pytest.fixture(scope="module")
