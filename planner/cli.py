@@ -8,7 +8,8 @@ and prints a summary.
 
 Exit codes: 0 success; 2 bad input (arguments, files, configuration, an unreachable or
 infeasible path) or an output that cannot be written; 3 the optimiser failed (SolverError);
-130 interrupted. Errors print one line, ``error: <message>``, on stderr.
+130 interrupted (SIGINT), 143 terminated (SIGTERM). Errors print one line,
+``error: <message>``, on stderr.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import argparse
 import logging
 import math
 import os
+import signal
 import sys
 import textwrap
 import time
@@ -37,6 +39,12 @@ EXIT_OK = 0
 EXIT_INPUT = 2
 EXIT_SOLVER = 3
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
+#: Most rows written to trajectory.csv (about 0.2 kB each for a 6-joint arm): beyond, the
+#: sampled plan would not fit in memory; the user is asked for a lower --rate.
+MAX_CSV_ROWS = 10_000_000
+#: Longest error line printed (characters): the key and a short excerpt, never a whole value.
+MAX_MESSAGE = 500
 
 EPILOG = """\
 outputs (in --out, each written atomically; other files there are left alone):
@@ -55,7 +63,8 @@ joint-space paths: path: {type: joint, points: [[q1, ...], ...]} in the YAML (ra
 prismatic joints), or --joint-path FILE.csv (a header row naming the joints, one configuration
 per row); the curve through them is a quintic spline in the joint-space chord length.
 
-exit codes: 0 ok; 2 bad input or infeasible path; 3 the optimiser failed; 130 interrupted
+exit codes: 0 ok; 2 bad input or infeasible path; 3 the optimiser failed; 130 interrupted;
+143 terminated
 """
 
 
@@ -183,6 +192,13 @@ def build_parser() -> Parser:
         action="store_true",
         help="serve the plan with meshcat, print the URL and play it in real time, looping, "
         "until Ctrl-C",
+    )
+    p.add_argument(
+        "--host",
+        default="127.0.0.1",
+        metavar="ADDR",
+        help="address the --meshcat server listens on (default 127.0.0.1: this machine only; "
+        "0.0.0.0 for every interface)",
     )
     p.add_argument("--no-plots", action="store_true", help="do not write the figures")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
@@ -457,6 +473,7 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         if progress is not None:
             progress.close()
     times = {"plan": time.monotonic() - planning}
+    _check_output_size(result.t_f, args.rate)
     writing = time.monotonic()
     traj = result.sample(args.rate, hold_to_grid=args.hold_to_grid)
     files = write_outputs(result, traj, args, out)
@@ -474,8 +491,23 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     times["total"] = time.monotonic() - start
     print(summary(result, files, args.rate, traj.t.size, times), flush=True)
     if args.meshcat:
-        return _serve(result, traj)
+        return _serve(result, traj, args.host)
     return EXIT_OK
+
+
+def _check_output_size(t_f: float, rate: float) -> None:
+    """Refuse a CSV of more than MAX_CSV_ROWS rows before sampling it.
+
+    Raises:
+        UsageError: Naming the rows it would have and the largest --rate that fits.
+    """
+    rows = t_f * rate + 2
+    if rows > MAX_CSV_ROWS:
+        raise UsageError(
+            f"--rate {rate:g} Hz over t_f = {t_f:.6g} s would write {rows:.3g} rows to "
+            f"trajectory.csv (at most {MAX_CSV_ROWS:.0e}); give --rate {MAX_CSV_ROWS / t_f:.3g} "
+            "or lower"
+        )
 
 
 def _prepare(out: Path) -> None:
@@ -489,19 +521,29 @@ def _prepare(out: Path) -> None:
         raise PermissionError(13, "the output folder is not writable", str(out))
 
 
-def _serve(plan: Any, traj: Any) -> int:
-    """Serve the plan with meshcat and play it until Ctrl-C."""
+def _serve(plan: Any, traj: Any, host: str) -> int:
+    """Serve the plan with meshcat and play it until Ctrl-C (SIGTERM ends it too)."""
     from planner import viewer
 
-    live = viewer.serve(plan, traj)
+    live = viewer.serve(plan, traj, host)
     print(f"meshcat       {live.url}  (playing in real time, looping; Ctrl-C to stop)", flush=True)
     try:
         live.play()
+    except Terminated:
+        raise
     except KeyboardInterrupt:
         print("stopped", flush=True)
     finally:
         live.close()
     return EXIT_OK
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that every cleanup runs (exit code 143)."""
+
+
+def _terminate(signum: int, frame: Any) -> None:
+    raise Terminated
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -515,6 +557,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(name)s: %(message)s")
+    try:
+        previous = signal.signal(signal.SIGTERM, _terminate)
+    except ValueError:  # not the main thread: SIGTERM keeps its handler
+        previous = None
     try:
         args = build_parser().parse_args(argv)
         return run(args, argv)
@@ -534,12 +580,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:
         where = f"{exc.filename}: " if exc.filename else ""
         return _fail(f"{where}{exc.strerror or exc}", EXIT_INPUT)
+    except Terminated:
+        return _fail("terminated (SIGTERM)", EXIT_TERMINATED)
     except KeyboardInterrupt:
         return _fail("interrupted", EXIT_INTERRUPTED)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _fail(message: str, code: int) -> int:
     """Print a one-line error on stderr and return the exit code."""
     text = " ".join(str(message).split()) or "unknown error"
+    if len(text) > MAX_MESSAGE:
+        text = text[: MAX_MESSAGE - 1] + "…"
     print(f"error: {text}", file=sys.stderr, flush=True)
     return code

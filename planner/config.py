@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import reprlib
 from pathlib import Path
 from typing import Any
 
@@ -10,12 +11,53 @@ import yaml
 
 from planner.errors import ConfigError, did_you_mean
 
+_SHORT = reprlib.Repr()  # keyword arguments need Python 3.12
+_SHORT.maxlevel, _SHORT.maxlist, _SHORT.maxdict = 3, 8, 8
+_SHORT.maxstring, _SHORT.maxother, _SHORT.maxlong = 60, 60, 40
+
+#: Largest YAML file read (bytes): a robot's configuration is a few kB.
+MAX_YAML_BYTES = 1 << 20
+#: Most alias references (``*name``) and deepest nesting accepted in one YAML file: a
+#: configuration needs a handful of each (a drive shared by seven joints); more is an alias
+#: bomb (32 aliases expand a document at most about e^(32/e), 1e5-fold) or a runaway
+#: generator.
+MAX_YAML_ALIASES = 32
+MAX_YAML_DEPTH = 30
+#: Range of magnitudes of any quantity read from YAML (SI units): no arm, drive or path
+#: needs more, and beyond it numpy and IPOPT overflow or lose every digit.
+MAGNITUDE_RANGE = (1e-10, 1e7)
+
 
 class UniqueKeyLoader(yaml.SafeLoader):
-    """PyYAML's safe loader, except that a key given twice in one mapping is an error.
+    """PyYAML's safe loader, with duplicate keys refused and aliases and depth bounded.
 
-    (yaml.safe_load keeps the last of duplicate keys silently.)
+    A key given twice in one mapping is an error; alias references and nesting depth are
+    bounded by MAX_YAML_ALIASES and MAX_YAML_DEPTH. (yaml.safe_load keeps the last of
+    duplicate keys silently.)
     """
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._aliases = 0
+        self._depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        """Compose one node, counting aliases and depth."""
+        if self.check_event(yaml.AliasEvent):
+            self._aliases += 1
+            if self._aliases > MAX_YAML_ALIASES:
+                raise yaml.composer.ComposerError(
+                    None, None, f"more than {MAX_YAML_ALIASES} alias references (*name); "
+                    "write the values out", self.peek_event().start_mark)
+        self._depth += 1
+        try:
+            if self._depth > MAX_YAML_DEPTH:
+                raise yaml.composer.ComposerError(
+                    None, None, f"nested more than {MAX_YAML_DEPTH} levels deep",
+                    self.peek_event().start_mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         """Build a mapping, rejecting a repeated key with both line numbers."""
@@ -65,6 +107,12 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: no such configuration file; pass an existing .yaml file")
+    size = path.stat().st_size
+    if size > MAX_YAML_BYTES:
+        raise ConfigError(
+            f"{path}: {size} bytes is too large for a robot configuration (at most "
+            f"{MAX_YAML_BYTES}); pass the robot's YAML"
+        )
     try:
         text = path.read_text()
     except UnicodeDecodeError as exc:
@@ -76,7 +124,8 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ConfigError(f"{path}: malformed YAML{where}: {getattr(exc, 'problem', exc)}") from exc
+        problem = _show(getattr(exc, "problem", exc), 200)
+        raise ConfigError(f"{path}: malformed YAML{where}: {problem}") from exc
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: the top level must be a mapping of keys such as 'urdf:'")
     return data
@@ -164,7 +213,23 @@ def number(
     if positive and (value < 0 or (value == 0 and not allow_zero)):
         bound = ">= 0" if allow_zero else "> 0"
         raise ConfigError(f"{name} = {value:g} must be {bound} (in {unit})")
+    _check_magnitude(value, name, unit, tiny=positive)
     return value
+
+
+def _check_magnitude(value: float, name: str, unit: str, tiny: bool = False) -> None:
+    """Refuse a value outside MAGNITUDE_RANGE.
+
+    Too large always; too small (but non-zero) only with ``tiny``, for a positive physical
+    parameter (a coordinate may be round-off small).
+    """
+    low, high = MAGNITUDE_RANGE
+    if abs(value) > high or (tiny and 0 < abs(value) < low):
+        span = f"in [{low:g}, {high:g}]" if tiny else f"at most {high:g}"
+        raise ConfigError(
+            f"{name} = {value:g} {unit} is outside the sensible range: its magnitude must be "
+            f"{span} {unit}" + (" (or 0 where 0 is allowed)" if tiny else "")
+        )
 
 
 def vector(
@@ -208,6 +273,8 @@ def numbers(value: Any, name: str, unit: str, size: int | None = None) -> list[f
     """
     if not isinstance(value, (list, tuple)) or not all(is_finite_number(v) for v in value):
         raise ConfigError(f"{name} = {_show(value)} must be a list of finite numbers in {unit}")
+    for i, v in enumerate(value):
+        _check_magnitude(float(v), f"{name}[{i}]", unit)
     if size is not None and len(value) != size:
         raise ConfigError(f"{name} has {len(value)} entries; expected {size} (in {unit})")
     return [float(v) for v in value]
@@ -220,5 +287,6 @@ def _name(where: str, key: str) -> str:
 
 def _show(value: Any, limit: int = 60) -> str:
     """repr(value), shortened if long (a 400-digit integer, a long list)."""
-    text = repr(value)
+    # reprlib, not repr: an aliased YAML value may be a huge shared structure.
+    text = _SHORT.repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -205,14 +205,15 @@ def _check_points(robot: Robot, points: Any, where: str) -> np.ndarray:
             )
         rows.append([float(x) for x in p])
     q = np.array(rows)
+    steps = np.linalg.norm(np.diff(q, axis=0), axis=1)
+    gamma = np.concatenate([[0.0], np.cumsum(steps)])
     for i, row in enumerate(q):
         for j in robot.joints:
             if not j.lower <= row[j.index] <= j.upper:
                 raise ConfigError(
-                    f"{where}[{i}]: joint '{j.name}' = {row[j.index]:.6g} {j.unit} lies outside "
-                    f"its range [{j.lower:.6g}, {j.upper:.6g}] {j.unit}"
+                    f"{where}[{i}] (γ = {gamma[i]:.6g}): joint '{j.name}' = {row[j.index]:.6g} "
+                    f"{j.unit} lies outside its range [{j.lower:.6g}, {j.upper:.6g}] {j.unit}"
                 )
-    steps = np.linalg.norm(np.diff(q, axis=0), axis=1)
     if np.any(steps <= DUPLICATE_STEP):
         i = int(np.argmin(steps))
         raise PathError(

@@ -9,6 +9,7 @@ import os
 import re
 import sys
 import tempfile
+import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -344,6 +345,85 @@ def _build_model(urdf_path: Path) -> pin.Model:
     return model
 
 
+def _check_urdf_semantics(urdf_path: Path, locked: dict[str, Any]) -> None:
+    """What Pinocchio's parser accepts but the planner cannot honour, refused by name.
+
+    A ``<mimic>`` joint (Pinocchio would move it independently) unless it is locked; a
+    ``<mimic>`` naming no joint; a link with a negative mass or an inertia that is not
+    positive semi-definite; a joint axis of zero length.
+
+    Raises:
+        ModelError: Naming the joint or link and how to fix it.
+    """
+    try:
+        root = ET.parse(urdf_path).getroot()
+    except (ET.ParseError, OSError):
+        return  # Pinocchio has already accepted it; its parser is the reference
+    names = {j.get("name") for j in root.iter("joint")}
+    for joint in root.iter("joint"):
+        name = joint.get("name")
+        mimic = joint.find("mimic")
+        if mimic is not None:
+            target = mimic.get("joint")
+            if target not in names:
+                raise ModelError(
+                    f"{urdf_path}: joint '{name}' mimics '{target}', which is not a joint of "
+                    "the URDF; fix the <mimic joint=...> name"
+                )
+            if name not in locked:
+                raise ModelError(
+                    f"{urdf_path}: joint '{name}' mimics '{target}' (<mimic>), which the "
+                    f"planner does not model; lock it under locked_joints: ({name}: <position>)"
+                    " or remove the <mimic>"
+                )
+        axis = joint.find("axis")
+        if axis is not None and joint.get("type") in ("revolute", "continuous", "prismatic"):
+            try:
+                xyz = np.array([float(v) for v in (axis.get("xyz") or "1 0 0").split()])
+            except ValueError:
+                continue  # the parser's business
+            if xyz.size == 3 and np.linalg.norm(xyz) < 1e-12:
+                raise ModelError(
+                    f"{urdf_path}: joint '{name}' has a zero-length axis <axis xyz=\"0 0 0\">; "
+                    "give its direction, e.g. xyz=\"0 0 1\""
+                )
+    for link in root.iter("link"):
+        _check_inertial(urdf_path, link)
+
+
+def _check_inertial(urdf_path: Path, link: ET.Element) -> None:
+    """A link's mass must be >= 0 and its inertia positive semi-definite.
+
+    Zero is accepted: real URDFs (the UR5's ee_link) carry massless frame links.
+    """
+    inertial = link.find("inertial")
+    if inertial is None:
+        return
+    name = link.get("name")
+    mass_el, inertia_el = inertial.find("mass"), inertial.find("inertia")
+    try:
+        mass = float(mass_el.get("value")) if mass_el is not None else None
+        keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+        i = {k: float(inertia_el.get(k, 0.0)) for k in keys} if inertia_el is not None else None
+    except (TypeError, ValueError):
+        return  # the parser's business
+    if mass is not None and not mass >= 0:
+        raise ModelError(
+            f"{urdf_path}: link '{name}' has mass {mass:g} kg; give a mass >= 0 in its "
+            "<inertial><mass value=...>"
+        )
+    if i is not None:
+        matrix = np.array([[i["ixx"], i["ixy"], i["ixz"]], [i["ixy"], i["iyy"], i["iyz"]],
+                           [i["ixz"], i["iyz"], i["izz"]]])
+        eig = np.linalg.eigvalsh(matrix)
+        if eig.min() < -1e-12 * max(1.0, eig.max()):
+            raise ModelError(
+                f"{urdf_path}: link '{name}' has an inertia that is not positive semi-definite "
+                f"(eigenvalues {np.round(np.linalg.eigvalsh(matrix), 9).tolist()} kg m^2); "
+                "fix its <inertia>"
+            )
+
+
 def _lock_joints(model: pin.Model, locked: dict[str, Any]) -> pin.Model:
     """Remove joints held at fixed positions (e.g. a gripper's fingers)."""
     if not locked:
@@ -492,6 +572,7 @@ def load_robot(config_path: str | Path) -> Robot:
     urdf_path = resolve_urdf(urdf_spec, base_dir)
     model = _build_model(urdf_path)
     locked = section(cfg, "locked_joints", "")
+    _check_urdf_semantics(urdf_path, locked)
     model = _lock_joints(model, locked)
     _check_serial(model, urdf_path)
 

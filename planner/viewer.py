@@ -21,6 +21,8 @@ import io
 import itertools
 import json
 import logging
+import subprocess
+import sys
 import time
 import warnings
 from dataclasses import dataclass
@@ -40,7 +42,7 @@ with warnings.catch_warnings():
     from meshcat.servers.tree import SceneTree, find_node, walk
     from pinocchio.visualize import MeshcatVisualizer
 
-from planner.errors import ModelError
+from planner.errors import ModelError, PlannerError
 from planner.export import atomic_write_text
 from planner.result import Plan, Trajectory
 
@@ -404,26 +406,73 @@ class LivePlayback:
             done += 1
 
     def close(self) -> None:
-        """Stop the meshcat server this playback started."""
+        """Stop the meshcat server this playback started (SIGTERM, then SIGKILL)."""
         proc = getattr(self.scene.vis.window, "server_proc", None)
         if proc is not None and proc.poll() is None:
-            proc.kill()
-            proc.wait()
+            proc.terminate()
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
 
 
-def serve(plan: Plan, traj: Trajectory) -> LivePlayback:
-    """Start a meshcat server (a subprocess, ended at exit) and load the plan's scene.
+#: Seconds to wait for the meshcat server to print its URLs.
+SERVER_START_S = 60.0
+
+
+def start_server(host: str = "127.0.0.1") -> tuple[subprocess.Popen, str, str]:
+    """Start planner.meshcat_server on ``host`` in its own session.
+
+    Returns:
+        The process, its ZeroMQ URL and its web URL.
+
+    Raises:
+        PlannerError: If the server does not start (its last output line in the message).
+    """
+    proc = subprocess.Popen(
+        [sys.executable, "-u", "-m", "planner.meshcat_server", "--host", host],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+    )
+    urls: dict[str, str] = {}
+    deadline = time.monotonic() + SERVER_START_S
+    line = ""
+    while len(urls) < 2 and time.monotonic() < deadline:
+        line = proc.stdout.readline().strip()
+        if not line and proc.poll() is not None:
+            break
+        key, _, value = line.partition("=")
+        if key in ("zmq_url", "web_url"):
+            urls[key] = value
+    if len(urls) < 2:
+        proc.kill()
+        proc.wait()
+        what = line[:200] or "no output"
+        raise PlannerError(f"the meshcat server did not start on {host} ({what}); check --host")
+    return proc, urls["zmq_url"], urls["web_url"]
+
+
+def serve(plan: Plan, traj: Trajectory, host: str = "127.0.0.1") -> LivePlayback:
+    """Start a meshcat server on ``host`` only and load the plan's scene.
 
     Args:
         plan: The plan.
         traj: The plan sampled in time (for the trace).
+        host: The address the server listens on (default: this machine only).
 
     Returns:
-        The playback; call :meth:`LivePlayback.play`.
+        The playback; call :meth:`LivePlayback.play`, then :meth:`LivePlayback.close`.
     """
-    # meshcat prints its URL on stdout; the caller reports it instead.
-    with contextlib.redirect_stdout(io.StringIO()):
-        vis = meshcat.Visualizer()
-    scene = build_scene(plan, traj, vis)
-    log.info("meshcat server at %s", vis.url())
-    return LivePlayback(scene, plan, vis.url())
+    proc, zmq_url, web_url = start_server(host)
+    try:
+        # meshcat prints its URL on stdout; the caller reports it instead.
+        with contextlib.redirect_stdout(io.StringIO()):
+            vis = meshcat.Visualizer(zmq_url=zmq_url)
+        vis.window.server_proc = proc  # ended by LivePlayback.close
+        scene = build_scene(plan, traj, vis)
+    except BaseException:
+        proc.kill()
+        proc.wait()
+        raise
+    log.info("meshcat server at %s", web_url)
+    return LivePlayback(scene, plan, web_url)

@@ -348,3 +348,15 @@ def test_cli_joint_path_errors_are_one_line(tmp_path: Path) -> None:
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "oops" in lines[0] and "elbow_joint" in lines[0]
+
+
+def test_joint_path_figures_and_playback(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    code = main([str(FREE_YAML), "--out", str(out), "--quiet", "--html", "--samples", "801",
+                 "--max-control-points", "30"])
+    assert code == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"path.png", "timing.png", "joints.png", "cartesian.png", "playback.html"} <= names
+    report = yaml.safe_load((out / "report.json").read_text())
+    assert report["verification"]["ok"] and report["simulation"]["max_joint_deviation_rad"] < 1e-6
+    assert np.allclose(report["model"]["initial_configuration"], FREE_POINTS[0])

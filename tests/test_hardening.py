@@ -1,0 +1,213 @@
+"""Hostile and extreme inputs: numbers out of range, YAML bombs, URDF semantics, huge outputs.
+
+Each case must fail fast with one clear error naming the key, joint or link, never a traceback,
+an overflow or an unbounded message.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+from conftest import ROOT, SCARA_URDF, scara_config, write_config
+
+from planner.cli import MAX_CSV_ROWS, MAX_MESSAGE, UsageError, _check_output_size, main
+from planner.config import MAX_YAML_BYTES
+from planner.errors import ConfigError, ModelError
+from planner.robot import load_robot
+from planner.solve import default_path
+
+
+def load(tmp: Path, cfg: dict[str, Any]) -> Any:
+    """Load the robot and build its path (where number ranges are checked)."""
+    return default_path(load_robot(write_config(tmp, cfg)))
+
+
+def _set(cfg: dict[str, Any], keys: str, value: Any) -> dict[str, Any]:
+    node = cfg
+    *parents, last = keys.split(".")
+    for k in parents:
+        node = node.setdefault(k, {})
+    node[last] = value
+    return cfg
+
+
+@pytest.mark.parametrize(
+    ("keys", "value"),
+    [
+        ("joints.shoulder.drive.gear_ratio", 1e300),
+        ("joints.shoulder.drive.rms_current_limit", 1e300),
+        ("joints.elbow.friction.smoothing_velocity", 1e-300),
+        ("path.gamma_end", 1e300),
+        ("contact.smoothing_velocity", 1e-300),
+    ],
+)
+def test_numbers_outside_the_sensible_range_are_refused(tmp_path: Path, keys: str,
+                                                        value: float) -> None:
+    cfg = _set(scara_config(), keys, value)
+    with pytest.raises(ConfigError) as exc:
+        load(tmp_path, cfg)
+    text = str(exc.value)
+    assert keys.split(".")[-1] in text and "range" in text and f"{value:g}" in text
+
+
+def test_an_arc_angle_of_1e300_is_refused(tmp_path: Path) -> None:
+    cfg = scara_config()
+    cfg["path"] = {"type": "arc", "center": [0.3, 0.0], "radius": 0.05, "start_angle": 0.0,
+                   "end_angle": 1e300}
+    with pytest.raises(ConfigError, match=r"end_angle.*range"):
+        load(tmp_path, cfg)
+
+
+def test_round_off_small_coordinates_are_accepted(tmp_path: Path) -> None:
+    # Forward kinematics leaves 1e-17 m in a coordinate: not a tiny physical parameter.
+    cfg = scara_config()
+    start = load(tmp_path, cfg).sample([0.0]).p[0]
+    cfg["path"] = {"type": "line", "start": [float(start[0]), float(start[1]), 1e-17],
+                   "end": [float(start[0]) + 0.05, float(start[1]), 1e-17]}
+    assert load(tmp_path, cfg).gamma_end == pytest.approx(0.05)
+
+
+def test_yaml_alias_bomb_fails_fast_in_one_short_line(tmp_path: Path) -> None:
+    lines = ['a0: &a0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
+    for i in range(1, 9):
+        refs = ", ".join([f"*a{i - 1}"] * 9)
+        lines.append(f"a{i}: &a{i} [{refs}]")
+    lines.append("urdf: *a8")
+    bomb = tmp_path / "bomb.yaml"
+    bomb.write_text("\n".join(lines) + "\n")
+    with pytest.raises(ConfigError, match="alias") as exc:
+        load_robot(bomb)
+    assert len(str(exc.value)) < MAX_MESSAGE
+
+
+def test_deep_nesting_fails_with_a_yaml_error(tmp_path: Path) -> None:
+    deep = tmp_path / "deep.yaml"
+    deep.write_text("urdf: " + "[" * 5000 + "]" * 5000 + "\n")
+    with pytest.raises(ConfigError, match="nested"):
+        load_robot(deep)
+
+
+def test_oversized_yaml_is_refused(tmp_path: Path) -> None:
+    big = tmp_path / "big.yaml"
+    big.write_text("# " + "x" * MAX_YAML_BYTES + "\nurdf: scara.urdf\n")
+    with pytest.raises(ConfigError, match="too large"):
+        load_robot(big)
+
+
+def _urdf(tmp: Path, old: str, new: str) -> Path:
+    """robots/scara.urdf with one text replaced, and its YAML beside it."""
+    text = SCARA_URDF.read_text()
+    assert old in text
+    urdf = tmp / "scara.urdf"
+    urdf.write_text(text.replace(old, new, 1))
+    cfg = scara_config()
+    cfg["urdf"] = str(urdf)
+    return write_config(tmp, cfg, "scara.yaml")
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "words"),
+    [
+        ('<mass value="8.0"/>', '<mass value="-8.0"/>', ["link2", "mass -8"]),
+        ('ixx="1.61" ixy="0"', 'ixx="-1.61" ixy="0"', ["link1", "positive semi-definite"]),
+        ('<child link="link2"/>\n    <origin xyz="0.21 0 0.05" rpy="0 0 0"/>\n    '
+         '<axis xyz="0 0 1"/>',
+         '<child link="link2"/>\n    <origin xyz="0.21 0 0.05" rpy="0 0 0"/>\n    '
+         '<axis xyz="0 0 0"/>', ["elbow", "zero-length axis"]),
+        ('<limit lower="0" upper="3.14159265358979323846" effort="20" velocity="2.0"/>',
+         '<limit lower="0" upper="3.14159265358979323846" effort="20" velocity="2.0"/>'
+         '<mimic joint="shoulder"/>', ["elbow", "mimics 'shoulder'", "locked_joints"]),
+        ('<limit lower="0" upper="3.14159265358979323846" effort="20" velocity="2.0"/>',
+         '<limit lower="0" upper="3.14159265358979323846" effort="20" velocity="2.0"/>'
+         '<mimic joint="wrist"/>', ["elbow", "'wrist'", "not a joint"]),
+    ],
+)
+def test_urdf_semantics_are_refused_by_name(tmp_path: Path, old: str, new: str,
+                                            words: list[str]) -> None:
+    with pytest.raises(ModelError) as exc:
+        load_robot(_urdf(tmp_path, old, new))
+    for word in words:
+        assert word in str(exc.value)
+
+
+def test_output_size_is_checked_before_sampling() -> None:
+    _check_output_size(2.7, 1000.0)
+    with pytest.raises(UsageError, match=r"--rate .* or lower") as exc:
+        _check_output_size(1.8e6, 1000.0)
+    suggested = float(str(exc.value).split("give --rate ")[1].split()[0])
+    assert 1.8e6 * suggested <= MAX_CSV_ROWS * 1.01
+
+
+def test_cli_with_a_huge_rate_exits_2_in_one_line(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "plan.py"), str(SCARA_URDF), "--samples", "600",
+         "--control-points", "10", "--max-control-points", "20", "--rate", "1e7", "--quiet",
+         "--no-plots", "--out", str(tmp_path / "o")],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--rate" in lines[0] and "rows" in lines[0]
+
+
+def test_long_messages_are_capped(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = scara_config()
+    cfg["joints"]["x" * 5000] = {}
+    code = main([str(write_config(tmp_path, cfg, "scara.yaml")), "--out", str(tmp_path / "o")])
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err) <= MAX_MESSAGE + len("error: ") and "joints" in err
+
+
+def _listening(port: int) -> list[str]:
+    """Local addresses (hex, as /proc/net/tcp{,6} lists them) listening on a TCP port."""
+    out = []
+    for name in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            rows = Path(name).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for row in rows:
+            local, state = row.split()[1], row.split()[3]
+            address, _, hex_port = local.rpartition(":")
+            if state == "0A" and int(hex_port, 16) == port:  # 0A: LISTEN
+                out.append(address)
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux's /proc/net/tcp")
+def test_meshcat_serves_on_localhost_only_and_ends_on_sigterm(tmp_path: Path) -> None:
+    import signal
+    import time
+
+    proc = subprocess.Popen(
+        [sys.executable, str(ROOT / "scripts" / "plan.py"), str(SCARA_URDF), "--samples", "600",
+         "--control-points", "10", "--max-control-points", "20", "--rate", "200", "--quiet",
+         "--no-plots", "--meshcat", "--out", str(tmp_path / "o")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        url = ""
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if line.startswith("meshcat"):
+                url = line.split()[1]
+                break
+            assert line or proc.poll() is None, proc.stderr.read()
+        assert url.startswith("http://127.0.0.1:")
+        port = int(url.split(":")[2].split("/")[0])
+        addresses = _listening(port)
+        assert addresses and all(a == "0100007F" for a in addresses)  # 127.0.0.1 only
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=30) == 143
+        assert "terminated" in proc.stderr.read()
+        time.sleep(0.5)
+        assert _listening(port) == []  # the server ended with the run
+    finally:
+        if proc.poll() is None:
+            proc.kill()
