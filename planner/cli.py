@@ -336,22 +336,21 @@ def plan_options(args: argparse.Namespace) -> Any:
     return options
 
 
-def write_outputs(plan: Any, traj: Any, args: argparse.Namespace, out: Path) -> list[Path]:
-    """Write the CSV, the figures and the page; the report is written last, by the caller."""
-    files = [
-        export.write_trajectory_csv(traj, plan.robot, plan.path.unit, out / export.TRAJECTORY_FILE)
-    ]
+def write_outputs(plan: Any, traj: Any, args: argparse.Namespace,
+                  outset: export.OutputSet) -> None:
+    """Stage the CSV, the figures, the page and the joint trajectory (the report is last)."""
+    staging = outset.staging
+    export.write_trajectory_csv(traj, plan.robot, plan.path.unit, staging / export.TRAJECTORY_FILE)
     if not args.no_plots:
         from planner import plots
 
-        files += plots.write_figures(plan, traj, out)
+        plots.write_figures(plan, traj, staging)
     if args.html:
         from planner import viewer
 
-        files.append(viewer.write_html(plan, traj, out / "playback.html"))
+        viewer.write_html(plan, traj, staging / "playback.html")
     if args.joint_trajectory is not None:
-        files.append(export.write_joint_trajectory(traj, args.joint_trajectory))
-    return files
+        export.write_joint_trajectory(traj, outset.stage_for(args.joint_trajectory))
 
 
 def _inputs(robot: Any) -> str:
@@ -464,29 +463,32 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     path = default_path(robot) if args.joint_path is None else read_csv(robot, args.joint_path)
     options = plan_options(args)
     out = args.out if args.out is not None else Path("out") / robot.name
-    _prepare(out)
-    progress = None if args.quiet else Progress()
-    planning = time.monotonic()
-    try:
-        result = make_plan(robot, path, options, progress=progress)
-    finally:
-        if progress is not None:
-            progress.close()
-    times = {"plan": time.monotonic() - planning}
-    _check_output_size(result.t_f, args.rate)
-    writing = time.monotonic()
-    traj = result.sample(args.rate, hold_to_grid=args.hold_to_grid)
-    files = write_outputs(result, traj, args, out)
-    report_path = out / export.REPORT_FILE
-    files.append(report_path)
-    extra = {
-        "command": ["planner", *argv],
-        "rate_hz": args.rate,
-        "planning_wall_time_s": times["plan"],
-        "wall_time_s": time.monotonic() - start,
-    }
-    report = export.report_dict(result, traj, files=[f.name for f in files], extra=extra)
-    export.write_report(report, report_path)
+    # Everything is staged and moved into `out` as one set; a failure leaves the old set.
+    with export.OutputSet(out) as outset:
+        progress = None if args.quiet else Progress()
+        planning = time.monotonic()
+        try:
+            result = make_plan(robot, path, options, progress=progress)
+        finally:
+            if progress is not None:
+                progress.close()
+        times = {"plan": time.monotonic() - planning}
+        _check_output_size(result.t_f, args.rate)
+        writing = time.monotonic()
+        traj = result.sample(args.rate, hold_to_grid=args.hold_to_grid)
+        write_outputs(result, traj, args, outset)
+        extra = {
+            "command": ["planner", *argv],
+            "rate_hz": args.rate,
+            "planning_wall_time_s": times["plan"],
+            "wall_time_s": time.monotonic() - start,
+        }
+        if args.joint_trajectory is not None:
+            extra["joint_trajectory_file"] = str(args.joint_trajectory)
+        names = [*outset.member_names(), export.REPORT_FILE]
+        report = export.report_dict(result, traj, files=names, extra=extra)
+        export.write_report(report, outset.staging / export.REPORT_FILE)
+        files = outset.commit()
     times["outputs"] = time.monotonic() - writing
     times["total"] = time.monotonic() - start
     print(summary(result, files, args.rate, traj.t.size, times), flush=True)
@@ -508,17 +510,6 @@ def _check_output_size(t_f: float, rate: float) -> None:
             f"trajectory.csv (at most {MAX_CSV_ROWS:.0e}); give --rate {MAX_CSV_ROWS / t_f:.3g} "
             "or lower"
         )
-
-
-def _prepare(out: Path) -> None:
-    """Create the output folder before planning, so that an unwritable one fails at once.
-
-    Raises:
-        OSError: If it cannot be created or written to.
-    """
-    out.mkdir(parents=True, exist_ok=True)
-    if not os.access(out, os.W_OK):
-        raise PermissionError(13, "the output folder is not writable", str(out))
 
 
 def _serve(plan: Any, traj: Any, host: str) -> int:

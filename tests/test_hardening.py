@@ -211,3 +211,78 @@ def test_meshcat_serves_on_localhost_only_and_ends_on_sigterm(tmp_path: Path) ->
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+QUICK = ["--samples", "600", "--control-points", "10", "--max-control-points", "20", "--quiet"]
+
+
+def _cli(out: Path, *extra: str) -> list[str]:
+    return [sys.executable, str(ROOT / "scripts" / "plan.py"), str(SCARA_URDF), *QUICK,
+            "--out", str(out), *extra]
+
+
+def _consistent_set(out: Path) -> dict[str, Any]:
+    """The folder holds one run's whole set: no staging left, the CSV matches the report."""
+    import json
+
+    assert not [p for p in out.iterdir() if p.name.startswith(".planner-staging-")]
+    report = json.loads((out / "report.json").read_text())
+    rows = (out / "trajectory.csv").read_text().count("\n") - 1
+    assert rows == report["csv_rows"]
+    expected = int(report["t_f"] * report["rate_hz"] * (1 + 1e-12)) + 1
+    assert rows in (expected, expected + 1)  # the last row at t_f
+    for name in report["files"]:
+        assert (out / name).exists(), name
+    return report
+
+
+def test_a_failed_run_leaves_no_empty_folder(tmp_path: Path) -> None:
+    out = tmp_path / "never"
+    proc = subprocess.run(_cli(out, "--rate", "1e7", "--no-plots"), capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 2 and not out.exists()
+
+
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGINT"])
+def test_a_signal_while_writing_leaves_one_whole_set(tmp_path: Path, signame: str) -> None:
+    import signal
+    import time
+
+    out = tmp_path / "out"
+    first = subprocess.run(_cli(out, "--rate", "200", "--no-plots"), capture_output=True,
+                           text=True, timeout=300)
+    assert first.returncode == 0
+    proc = subprocess.Popen(_cli(out, "--rate", "5000"), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and proc.poll() is None:
+            if any((p / "trajectory.csv").exists() for p in out.glob(".planner-staging-*")):
+                break
+            time.sleep(0.005)
+        assert proc.poll() is None, "the run ended before writing"
+        proc.send_signal(getattr(signal, signame))
+        code = proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    # Interrupted while writing: the first run's set stands (or, if the signal fell in the
+    # held-back commit, the second one's whole set).
+    assert code in ({"SIGTERM": 143, "SIGINT": 130}[signame], 0)
+    report = _consistent_set(out)
+    assert report["rate_hz"] == (200.0 if code else 5000.0)
+
+
+def test_concurrent_runs_leave_one_whole_set(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    (out).mkdir()
+    (out / "mine.txt").write_text("not the planner's")
+    runs = [subprocess.Popen(_cli(out, "--rate", rate, *extra), stdout=subprocess.DEVNULL,
+                             stderr=subprocess.PIPE)
+            for rate, extra in (("300", ()), ("700", ("--no-plots",)))]
+    assert [p.wait(timeout=300) for p in runs] == [0, 0]
+    report = _consistent_set(out)
+    pngs = {p.name for p in out.glob("*.png")}
+    # The set is the last committer's: with plots, or without any (the other run's removed).
+    assert (pngs == set()) == (report["rate_hz"] == 700.0)
+    assert (out / "mine.txt").read_text() == "not the planner's"
