@@ -46,6 +46,9 @@ MAX_CSV_ROWS = 10_000_000
 #: Longest error line printed (characters): the key and a short excerpt, never a whole value.
 MAX_MESSAGE = 500
 
+#: The planner's defaults, shown in --help.
+DEFAULTS = PlanOptions()
+
 EPILOG = """\
 outputs (in --out, each written atomically; other files there are left alone):
   trajectory.csv  one header row; t, gamma and its 3 time derivatives, per joint
@@ -138,27 +141,27 @@ def build_parser() -> Parser:
         type=_positive(int),
         metavar="N",
         help="nodes of the inverse-kinematics and dynamics-table grid along the path "
-        "(default: the planner's)",
+        f"(default {DEFAULTS.nodes})",
     )
     p.add_argument(
         "--control-points",
         type=_positive(int),
         metavar="N",
-        help="control points of the initial B-spline timing (default: the planner's)",
+        help=f"control points of the initial B-spline timing (default {DEFAULTS.control_points})",
     )
     p.add_argument(
         "--max-control-points",
         type=_positive(int),
         metavar="N",
         help="stop refining the B-spline before it exceeds N control points: faster, at "
-        "the cost of a longer t_f than the converged one (default: the planner's)",
+        f"the cost of a longer t_f than the converged one (default {DEFAULTS.max_control_points})",
     )
     p.add_argument(
         "--paper-samples",
         type=_positive(int),
         metavar="M",
         help="paper method: m, the number of constraint intervals t_k = k t_f/m (Eq. 30; "
-        "default: the planner's, the paper's 5000)",
+        f"default {DEFAULTS.paper_samples}, the paper's)",
     )
     p.add_argument(
         "--rate",
@@ -207,7 +210,7 @@ def build_parser() -> Parser:
         type=_positive(int, allow_zero=True),
         metavar="N",
         help="seed (an integer >= 0) of the random initial coefficients (paper method; "
-        "default 0)",
+        f"default {DEFAULTS.seed})",
     )
     return p
 
@@ -381,16 +384,18 @@ def summary(plan: Any, files: list[Path], rate: float, rows: int, times: dict[st
         f"t_f           {plan.t_f:.6g} s  ({plan.method} timing, status {plan.status}, "
         f"{plan.iterations} iterations)",
     ]
+    # No-break spaces inside an item, so that a line never starts with its unit.
     active = [
-        f"{lim.name} {lim.peak:.4g}/{lim.bound:.4g} {lim.unit}" for lim in plan.limits if lim.active
+        f"{lim.name}\xa0{lim.peak:.4g}/{lim.bound:.4g}\xa0{lim.unit}".replace(" ", "\xa0")
+        for lim in plan.limits if lim.active
     ]
-    lines += textwrap.wrap(
+    lines += [line.replace("\xa0", " ") for line in textwrap.wrap(
         ", ".join(active) or "none",
         width=100,
         initial_indent="active limits ",
         subsequent_indent=" " * 14,
         break_on_hyphens=False,
-    )
+    )]
     lines.append(f"verification  {_verification_text(plan.verification)}")
     free = [j.name for j in robot.joints if j.acceleration_limit is None]
     if free:

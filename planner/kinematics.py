@@ -313,6 +313,23 @@ def exact_configurations(
     return out
 
 
+def _reachable_without_null_rows(
+    robot: Robot, q: np.ndarray, target_p: np.ndarray, target_R: np.ndarray | None,
+    opts: IKOptions,
+) -> bool:
+    """Whether the task rows alone (no null-space rows) reach the target from q."""
+    free = TaskMap(robot, q)
+    free.null_rows = None
+    for _ in range(opts.max_iterations * 3):
+        J = free.jacobian_rows(q)
+        e = free.error(q, target_p, target_R)
+        if np.max(np.abs(e)) < 1e-10:
+            return True
+        step = J.T @ np.linalg.solve(J @ J.T + 1e-12 * np.eye(J.shape[0]), e)
+        q = q + step * min(1.0, 0.2 / max(np.max(np.abs(step)), 1e-300))
+    return False
+
+
 def _where(gamma: float, p: np.ndarray, unit: str) -> str:
     return f"at γ = {gamma:.6g} {unit}, point ({', '.join(f'{x:.4f}' for x in p)}) m"
 
@@ -370,6 +387,15 @@ def solve_joint_path(robot: Robot, path: Path, options: IKOptions | None = None)
         qk, err, Jx = tm.newton(qk, sample.p[k], R_target, opts)
         where = _where(gamma[k], sample.p[k], path.unit)
         if err > 1e-10:
+            if tm.null_rows is not None and _reachable_without_null_rows(
+                    robot, pred, sample.p[k], R_target, opts):
+                raise KinematicsError(
+                    f"path point {where} is reachable, but not with the redundancy resolution: "
+                    f"the {'+'.join(robot.task)} task leaves {tm.null_rows.shape[0]} joint "
+                    "direction(s) free, which the planner holds at their start values "
+                    "(extended Jacobian), and this point needs them to move; follow more task "
+                    "components (e.g. task: [x, y]) or change initial_configuration"
+                )
             raise KinematicsError(
                 f"path point unreachable {where}: inverse kinematics stops {err:.3g} m (or rad) "
                 "away; move the path inside the workspace or change initial_configuration"

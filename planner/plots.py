@@ -44,6 +44,32 @@ AXES = "xyz"
 FIGURES = ["path.png", "timing.png", "joints.png", "cartesian.png", "drives.png"]
 
 
+#: Most joints side by side in the per-joint figures; more wrap onto further rows of panels.
+JOINTS_PER_ROW = 4
+
+
+def _joint_grid(quantities: int, joints: int, panel_height: float
+                ) -> tuple[Figure, np.ndarray, Any]:
+    """Per-joint panels: one column per joint, at most JOINTS_PER_ROW wide, wrapping below.
+
+    Returns:
+        The figure, its axes (2-D) and ``at(r, c)``, the panel of quantity r for joint c;
+        the panels of a last, partly filled block are hidden.
+    """
+    cols = min(joints, JOINTS_PER_ROW)
+    blocks = -(-joints // cols)
+    fig, axes = _figure(quantities * blocks, cols, 3.4 * cols + 1.0,
+                        panel_height * quantities * blocks + 0.8)
+    for c in range(joints, blocks * cols):
+        for r in range(quantities):
+            axes[(blocks - 1) * quantities + r, c % cols].set_visible(False)
+
+    def at(r: int, c: int) -> Axes:
+        return axes[(c // cols) * quantities + r, c % cols]
+
+    return fig, axes, at
+
+
 def _figure(rows: int, cols: int, width: float, height: float) -> tuple[Figure, np.ndarray]:
     """A figure with a rows × cols grid of axes (always a 2-D array), on the Agg canvas."""
     fig = Figure(figsize=(width, height), dpi=DPI, layout="constrained")
@@ -200,7 +226,7 @@ def joints_figure(plan: Plan, traj: Trajectory, path: Path) -> Path:
     bounds = _bounds(plan)
     units = joint_units(plan.robot)
     names = traj.joint_names
-    fig, axes = _figure(4, len(names), 3.4 * len(names) + 1.0, 8.5)
+    fig, axes, at = _joint_grid(4, len(names), 1.93)
     for c, (name, spec) in enumerate(zip(names, plan.robot.joints, strict=True)):
         u = units[name][0]
         rows = [
@@ -211,7 +237,7 @@ def joints_figure(plan: Plan, traj: Trajectory, path: Path) -> Path:
         ]
         color = COLORS[c % len(COLORS)]
         for r, (y, label, unit, bound) in enumerate(rows):
-            ax = axes[r, c]
+            ax = at(r, c)
             ax.plot(traj.t, y, color=color, lw=1.4)
             if r == 0:
                 _note(ax, _position_range(ax, y, spec.lower, spec.upper, u), f"joint '{name}'")
@@ -273,11 +299,11 @@ def drives_figure(plan: Plan, traj: Trajectory, path: Path) -> Path:
         "current_rate": traj.current_rate,
         "voltage": traj.voltage,
     }
-    fig, axes = _figure(len(kinds), len(names), 3.4 * len(names) + 1.0, 2.1 * len(kinds) + 0.8)
+    fig, axes, at = _joint_grid(len(kinds), len(names), 2.1)
     for c, (name, spec) in enumerate(zip(names, plan.robot.joints, strict=True)):
         color = COLORS[c % len(COLORS)]
         for r, (kind, label, unit) in enumerate(kinds):
-            ax = axes[r, c]
+            ax = at(r, c)
             header = None
             if r == 0:
                 header = f"joint '{name}'" + ("" if traj.has_drive[c] else " (no drive)")
@@ -293,19 +319,29 @@ def drives_figure(plan: Plan, traj: Trajectory, path: Path) -> Path:
             if kind == "current":
                 note += _rms_line(ax, traj.t, y, bounds.get(("rms_current", name)))
             _note(ax, note, header)
-    fig.suptitle(f"Drives, t_f = {plan.t_f:.4f} s (dashed: limits; dotted: RMS current limit)")
+    fig.suptitle(f"Drives, t_f = {plan.t_f:.4f} s (dashed: limits; dotted: running RMS "
+                 "current, its limit marked at t_f)")
     _finish(axes)
     return _save(fig, path)
 
 
 def _rms_line(ax: Axes, t: np.ndarray, current: np.ndarray, bound: float | None) -> str:
-    """Draw the RMS current limit dotted unless off scale; return a note of the RMS value."""
+    """Draw the running RMS current and its limit at t_f; return a note of the RMS value.
+
+    The RMS limit bounds the RMS over the whole motion, not the current at any instant, so
+    it is not drawn as a level on the current: the running RMS sqrt(∫₀ᵗ I² dt / t) is drawn
+    dotted, and the limit as a mark at t_f, where the two are compared.
+    """
     if bound is None:
         return ""
-    rms = float(np.sqrt(np.trapezoid(current**2, t) / (t[-1] - t[0])))
+    steps = np.diff(t) * 0.5 * (current[1:] ** 2 + current[:-1] ** 2)
+    energy = np.concatenate([[0.0], np.cumsum(steps)])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        running = np.sqrt(np.where(t > t[0], energy / (t - t[0]), current[0] ** 2))
+    rms = float(running[-1])
+    ax.plot(t, running, color="0.35", ls=":", lw=1.2)
     if _on_scale(bound, float(np.abs(current).max())):
-        for sign in (1, -1):
-            ax.axhline(sign * bound, color="0.35", ls=":", lw=1.2)
+        ax.plot([t[-1]], [bound], marker="_", ms=16, mew=2, color="0.35")
     return f"\nRMS {rms:.4g} A, RMS limit {bound:.4g} A"
 
 

@@ -725,6 +725,8 @@ def _plan_paper(dyn: PathDynamics, opts: PlanOptions, progress: Progress | None)
     iterations, build, solve_t = 0, 0.0, 0.0
     for m in stages:
         tau = np.linspace(0.0, 1.0, m + 1)  # Eq. 30: t_k = k t_f / m
+        if progress:  # building m = 5000 samples takes seconds: say so
+            progress("build", {"samples": tau.size})
         solved = _solve(dyn, timing, tau, x, t_f, opts, progress)
         x, t_f = solved.x, solved.t_f
         iterations += solved.iterations

@@ -20,7 +20,10 @@ from planner.dynamics import PathDynamics, build_path_dynamics
 from planner.kinematics import IKOptions, JointPath, solve_joint_path
 from planner.paths import Path as ToolPath
 from planner.paths import make_path
+from planner.result import Plan
 from planner.robot import Robot, load_robot
+from planner.solve import default_path
+from planner.timing import BSplineTiming
 
 ROOT = Path(__file__).resolve().parents[1]
 SCARA_URDF = ROOT / "robots" / "scara.urdf"
@@ -120,6 +123,29 @@ def ik_noise_tolerance(jp: JointPath) -> float:
     h = float(jp.gamma[1] - jp.gamma[0])
     delta = IK_TOL / float(jp.sigma_min.min())
     return 10 * FD6_ABS_SUM * delta / h
+
+
+# --- plans made by hand ---------------------------------------------------------------------
+
+
+def hand_plan(robot: Robot, dyn: PathDynamics, t_f: float) -> Plan:
+    """The smoothstep initial guess of a 12-point B-spline timing, stretched to t_f (s): a
+    plan no optimiser made, for tests of what consumes plans."""
+    timing = BSplineTiming(dyn.gamma_end, 12)
+    return Plan(
+        method="bspline",
+        t_f=t_f,
+        timing=timing,
+        params=timing.initial_guess(),
+        robot=robot,
+        path=default_path(robot),
+        dynamics=dyn,
+        status="test",
+        iterations=0,
+        build_time_s=0,
+        solve_time_s=0,
+        samples=0,
+    )
 
 
 # --- configuration files ----------------------------------------------------------------------

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import ruckig
-from conftest import DATA, SCARA_YAML, rail_robot, ruckig_duration
+from conftest import DATA, SCARA_YAML, hand_plan, rail_robot, ruckig_duration
 
 from planner.bound import (
     BoundResult,
@@ -30,32 +30,12 @@ from planner.kinematics import solve_joint_path
 from planner.paths import make_path
 from planner.result import Plan
 from planner.robot import Robot, load_robot
-from planner.timing import BSplineTiming
 
 #: Largest violation of a (normalised) relaxed row by a real state: round-off only.
 ROW_TOL = 1e-9
 
 
 # --- helpers ------------------------------------------------------------------------------------
-
-
-def hand_plan(robot: Robot, dyn: PathDynamics, t_f: float) -> Plan:
-    """The smoothstep initial guess of a 12-point B-spline timing, stretched to t_f."""
-    timing = BSplineTiming(dyn.gamma_end, 12)
-    return Plan(
-        method="bspline",
-        t_f=t_f,
-        timing=timing,
-        params=timing.initial_guess(),
-        robot=robot,
-        path=make_path(robot.path_config),
-        dynamics=dyn,
-        status="test",
-        iterations=0,
-        build_time_s=0,
-        solve_time_s=0,
-        samples=0,
-    )
 
 
 def worst_margin(plan: Plan, rate: float = 2000.0) -> float:

@@ -286,3 +286,108 @@ def test_concurrent_runs_leave_one_whole_set(tmp_path: Path) -> None:
     # The set is the last committer's: with plots, or without any (the other run's removed).
     assert (pngs == set()) == (report["rate_hz"] == 700.0)
     assert (out / "mine.txt").read_text() == "not the planner's"
+
+
+# --- the polish a newcomer hit ------------------------------------------------------------------
+
+
+def _png_size(path: Path) -> tuple[int, int]:
+    """Width and height of a PNG from its IHDR chunk (px)."""
+    head = path.read_bytes()[:24]
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+
+
+def test_figures_of_a_seven_joint_arm_wrap_into_rows(tmp_path: Path) -> None:
+    from conftest import hand_plan
+
+    from planner import plots
+    from planner.solve import PlanOptions, prepare
+
+    robot = load_robot(ROOT / "robots" / "panda.yaml")
+    dyn = prepare(robot, default_path(robot), PlanOptions(nodes=201))
+    p = hand_plan(robot, dyn, 2.0)
+    traj = p.sample(100.0)
+    for name in ("joints.png", "drives.png"):
+        make = plots.joints_figure if name == "joints.png" else plots.drives_figure
+        width, height = _png_size(make(p, traj, tmp_path / name))
+        # At most four joints side by side (about 1600 px at 110 dpi), the rest below.
+        assert width <= (3.4 * plots.JOINTS_PER_ROW + 1.0) * plots.DPI + 2
+        # Two blocks of panels: joints 1-4, then 5-7 (the drives figure: torque only).
+        per_block = 4 * 1.93 if name == "joints.png" else 2.1
+        assert height >= 2 * per_block * plots.DPI
+
+
+def test_help_shows_the_numeric_defaults(capsys: pytest.CaptureFixture[str]) -> None:
+    from planner.solve import PlanOptions
+
+    assert main(["--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    defaults = PlanOptions()
+    for value in (defaults.nodes, defaults.control_points, defaults.max_control_points,
+                  defaults.paper_samples):
+        assert f"default {value}" in text
+
+
+def test_summary_never_wraps_a_unit_onto_its_own_line() -> None:
+    from types import SimpleNamespace
+
+    from planner.cli import summary
+    from planner.result import LimitResult
+
+    limits = [LimitResult(name=f"voltage[joint_number_{i}]", kind="voltage", joint=f"j{i}",
+                          bound=20.0, unit="V", peak=20.0, margin=0.0, active=True, t=0.0,
+                          gamma=0.0) for i in range(9)]
+    robot = load_robot(ROOT / "robots" / "scara.yaml")
+    plan = SimpleNamespace(
+        robot=robot, path=default_path(robot), t_f=1.0, method="bspline", status="ok",
+        iterations=1, limits=limits, verification=None, lower_bound=None, extras={},
+        warnings=[], build_time_s=0.0, solve_time_s=0.0, uncertified_active=[])
+    text = summary(plan, [Path("out/x.csv")], 1000.0, 10, {"plan": 1, "outputs": 1, "total": 2})
+    active = [line for line in text.splitlines()[4:] if line.startswith(("active", " " * 14))]
+    assert len(active) > 1  # it wraps
+    for line in active:
+        assert line.split()[0] not in ("V", "20/20") and not line.rstrip().endswith("20/20")
+
+
+def test_rms_current_is_drawn_as_a_running_rms_not_a_level() -> None:
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    from planner.plots import _rms_line
+
+    t = np.linspace(0.0, 2.0, 2001)
+    current = 3.0 * np.sin(3.0 * t)
+    ax = Figure().subplots()
+    note = _rms_line(ax, t, current, 2.5)
+    rms = float(np.sqrt(np.trapezoid(current**2, t) / 2.0))
+    assert f"RMS {rms:.4g} A" in note
+    curves = [line for line in ax.get_lines() if len(line.get_xdata()) > 2]
+    assert len(curves) == 1 and curves[0].get_ydata()[-1] == pytest.approx(rms, rel=1e-9)
+    flat = [line for line in ax.get_lines() if len(set(np.round(line.get_ydata(), 12))) == 1
+            and len(line.get_xdata()) > 1]
+    assert flat == []  # no horizontal level across the current axis
+
+
+def test_a_redundant_task_that_cannot_hold_its_null_space_says_so(tmp_path: Path) -> None:
+    from planner.errors import KinematicsError
+    from planner.solve import PlanOptions, prepare
+
+    cfg = scara_config()
+    cfg["task"] = ["x"]
+    robot = load_robot(write_config(tmp_path, cfg))
+    with pytest.raises(KinematicsError, match=r"reachable, but not with the redundancy"):
+        prepare(robot, default_path(robot), PlanOptions(nodes=801))
+
+
+def test_paper_method_reports_its_problem_build() -> None:
+    from planner import PlanOptions, plan
+
+    events: list[tuple[str, dict]] = []
+    robot = load_robot(ROOT / "robots" / "scara.yaml")
+    plan(robot, options=PlanOptions(method="paper", paper_samples=120, nodes=801, verify=False,
+                                    simulate=False, lower_bound=False),
+         progress=lambda stage, info: events.append((stage, dict(info))))
+    builds = [info["samples"] for stage, info in events if stage == "build"]
+    assert builds == [51, 121]
+    first_solve = next(i for i, (stage, _) in enumerate(events) if stage == "solve")
+    assert events[first_solve - 1][0] == "build"

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import DATA, FD6, FD6_OFFSETS
+from conftest import DATA, FD6, FD6_OFFSETS, hand_plan
 from scipy.integrate import Radau, solve_ivp
 from scipy.interpolate import PPoly
 from test_bound import optimised_scara_plan
@@ -41,29 +41,9 @@ from planner.paths import make_path
 from planner.result import Plan
 from planner.robot import Robot, load_robot
 from planner.simulate import ArmModel, LapackRadau, PiecewiseCubic, SimulationResult, simulate
-from planner.timing import BSplineTiming
 
 JOINT_BOUND = 1e-6  # rad, see the module docstring
 TOOL_BOUND = 1e-6  # m
-
-
-def hand_plan(robot: Robot, dyn: PathDynamics, t_f: float) -> Plan:
-    """The smoothstep initial guess of a 12-point B-spline timing, stretched to t_f."""
-    timing = BSplineTiming(dyn.gamma_end, 12)
-    return Plan(
-        method="bspline",
-        t_f=t_f,
-        timing=timing,
-        params=timing.initial_guess(),
-        robot=robot,
-        path=make_path(robot.path_config),
-        dynamics=dyn,
-        status="test",
-        iterations=0,
-        build_time_s=0,
-        solve_time_s=0,
-        samples=0,
-    )
 
 
 class ScaledVoltage:
