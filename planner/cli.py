@@ -552,7 +552,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         The exit code (see the module docstring).
     """
     argv = list(sys.argv[1:] if argv is None else argv)
-    logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(name)s: %(message)s")
+    # The planner's warnings reach the user in the summary and report.json (Plan.warnings,
+    # the bound's and the simulation's errors); stderr keeps to the one error line.
+    logging.basicConfig(level=logging.ERROR, format="%(levelname)s: %(name)s: %(message)s")
     try:
         previous = signal.signal(signal.SIGTERM, _terminate)
     except ValueError:  # not the main thread: SIGTERM keeps its handler

@@ -19,7 +19,15 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from planner.config import check_keys, is_finite_number, number, read_yaml, section, vector
+from planner.config import (
+    MAGNITUDE_RANGE,
+    check_keys,
+    is_finite_number,
+    number,
+    read_yaml,
+    section,
+    vector,
+)
 from planner.drives import Drive, read_drive
 from planner.errors import ConfigError, ModelError, did_you_mean
 from planner.friction import Contact, JointFriction, read_contact, read_friction
@@ -405,12 +413,22 @@ def _check_inertial(urdf_path: Path, link: ET.Element) -> None:
         mass = float(mass_el.get("value")) if mass_el is not None else None
         keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
         i = {k: float(inertia_el.get(k, 0.0)) for k in keys} if inertia_el is not None else None
-    except (TypeError, ValueError):
-        return  # the parser's business
-    if mass is not None and not mass >= 0:
+    except (TypeError, ValueError) as exc:
+        # Pinocchio's parser reads a non-number as 0 without a word: refuse it here.
         raise ModelError(
-            f"{urdf_path}: link '{name}' has mass {mass:g} kg; give a mass >= 0 in its "
-            "<inertial><mass value=...>"
+            f"{urdf_path}: link '{name}' has a mass or inertia that is not a number "
+            f"({str(exc)[:80]}); fix its <inertial>"
+        ) from exc
+    high = MAGNITUDE_RANGE[1]
+    if mass is not None and not 0 <= mass <= high:
+        raise ModelError(
+            f"{urdf_path}: link '{name}' has mass {mass:g} kg; give a mass in [0, {high:g}] kg "
+            "in its <inertial><mass value=...>"
+        )
+    if i is not None and not all(abs(v) <= high for v in i.values()):  # NaN fails too
+        raise ModelError(
+            f"{urdf_path}: link '{name}' has an inertia entry that is not a number of "
+            f"magnitude at most {high:g} kg m^2 ({i}); fix its <inertia>"
         )
     if i is not None:
         matrix = np.array([[i["ixx"], i["ixy"], i["ixz"]], [i["ixy"], i["iyy"], i["iyz"]],
