@@ -50,7 +50,7 @@ MAX_MESSAGE = 500
 DEFAULTS = PlanOptions()
 
 EPILOG = """\
-outputs (in --out, each written atomically; other files there are left alone):
+outputs (into --out as one set, replacing the previous run's; other files are left alone):
   trajectory.csv  one header row; t, gamma and its 3 time derivatives, per joint
                   q, qd, qdd, qddd, tau, tau_d (and current, current_d, voltage for joints
                   with a drive), ee_x, ee_y, ee_z; SI units (s, rad, rad/s, ..., N m, A, V, m;

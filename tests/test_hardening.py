@@ -180,7 +180,11 @@ def _listening(port: int) -> list[str]:
 
 
 @pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux's /proc/net/tcp")
-def test_meshcat_serves_on_localhost_only_and_ends_on_sigterm(tmp_path: Path) -> None:
+@pytest.mark.parametrize(("signame", "exit_code", "said"),
+                         [("SIGTERM", 143, "terminated"), ("SIGINT", 0, "")])
+def test_meshcat_serves_on_localhost_only_and_ends_with_the_run(
+    tmp_path: Path, signame: str, exit_code: int, said: str
+) -> None:
     import signal
     import time
 
@@ -203,9 +207,9 @@ def test_meshcat_serves_on_localhost_only_and_ends_on_sigterm(tmp_path: Path) ->
         port = int(url.split(":")[2].split("/")[0])
         addresses = _listening(port)
         assert addresses and all(a == "0100007F" for a in addresses)  # 127.0.0.1 only
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=30) == 143
-        assert "terminated" in proc.stderr.read()
+        proc.send_signal(getattr(signal, signame))
+        assert proc.wait(timeout=30) == exit_code  # Ctrl-C stops the playback: a normal end
+        assert said in proc.stderr.read()
         time.sleep(0.5)
         assert _listening(port) == []  # the server ended with the run
     finally:
@@ -391,3 +395,19 @@ def test_paper_method_reports_its_problem_build() -> None:
     assert builds == [51, 121]
     first_solve = next(i for i, (stage, _) in enumerate(events) if stage == "solve")
     assert events[first_solve - 1][0] == "build"
+
+
+def test_warm_started_solves_start_near_feasible() -> None:
+    """Each solve's first progress line: a warm start (refinement round, dense-check
+    re-solve) starts within a small fraction of its bounds, not at "violation 1e4"."""
+    from planner import PlanOptions, plan
+
+    events: list[dict] = []
+    robot = load_robot(ROOT / "robots" / "scara.yaml")
+    plan(robot, options=PlanOptions(nodes=801, max_control_points=30, simulate=False),
+         progress=lambda stage, info: events.append(dict(info, stage=stage)))
+    solves = [e for e in events if e["stage"] == "solve"]
+    firsts = [e for k, e in enumerate(solves) if k == 0 or e["iteration"] <= solves[k - 1][
+        "iteration"]]
+    assert len(firsts) >= 3
+    assert all(e["violation"] < 0.1 for e in firsts), [e["violation"] for e in firsts]
