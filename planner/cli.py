@@ -400,9 +400,9 @@ def summary(plan: Any, files: list[Path], rate: float, rows: int, times: dict[st
     free = [j.name for j in robot.joints if j.acceleration_limit is None]
     if free:
         lines += textwrap.wrap(
-            f"{', '.join(free)} planned without an acceleration limit (add "
-            "acceleration_limit, rad/s^2, under joints: to bound it)",
-            width=100, initial_indent="no accel limit ", subsequent_indent=" " * 14,
+            f"none on {', '.join(free)} (planned without one; add acceleration_limit, "
+            "rad/s^2, under joints: to bound it)",
+            width=100, initial_indent="accel limits  ", subsequent_indent=" " * 14,
         )
     if plan.lower_bound is not None:
         gap = plan.gap
@@ -468,6 +468,7 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     path = default_path(robot) if args.joint_path is None else read_csv(robot, args.joint_path)
     options = plan_options(args)
     out = args.out if args.out is not None else Path("out") / robot.name
+    _check_destination(args.joint_trajectory, out)
     # Everything is staged and moved into `out` as one set; a failure leaves the old set.
     with export.OutputSet(out) as outset:
         progress = None if args.quiet else Progress()
@@ -500,6 +501,22 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     if args.meshcat:
         return _serve(result, traj, args.host)
     return EXIT_OK
+
+
+def _check_destination(file: Path | None, out: Path) -> None:
+    """A --joint-trajectory FILE outside --out needs a writable folder, checked before planning.
+
+    Raises:
+        UsageError: Naming the folder.
+    """
+    if file is None or file.resolve().parent == out.resolve():
+        return
+    folder = file.resolve().parent
+    if not folder.is_dir() or not os.access(folder, os.W_OK):
+        raise UsageError(
+            f"--joint-trajectory {file}: the folder {folder} does not exist or is not writable; "
+            "create it or give another path"
+        )
 
 
 def _check_output_size(t_f: float, rate: float) -> None:

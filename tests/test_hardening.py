@@ -411,3 +411,13 @@ def test_warm_started_solves_start_near_feasible() -> None:
         "iteration"]]
     assert len(firsts) >= 3
     assert all(e["violation"] < 0.1 for e in firsts), [e["violation"] for e in firsts]
+
+
+def test_joint_trajectory_into_a_missing_folder_fails_before_planning(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "o"
+    code = main([str(SCARA_URDF), "--out", str(out), "--joint-trajectory",
+                 str(tmp_path / "missing" / "jt.yaml")])
+    assert code == 2 and not out.exists()
+    assert "--joint-trajectory" in capsys.readouterr().err
