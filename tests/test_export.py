@@ -7,6 +7,7 @@ import json
 import os
 from pathlib import Path
 
+import conftest
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
@@ -18,7 +19,6 @@ from planner.kinematics import IKOptions, solve_joint_path
 from planner.paths import make_path
 from planner.result import Plan
 from planner.robot import load_robot
-from planner.timing import BSplineTiming
 
 NODES = 600
 T_F = 14.4296  # s, the paper's minimum time (any value works for a hand-made plan)
@@ -31,25 +31,10 @@ EE = ["ee_x", "ee_y", "ee_z"]
 
 
 def hand_plan(config: Path, t_f: float = T_F) -> Plan:
-    """A plan with the initial-guess B-spline timing stretched to t_f (not optimal)."""
+    """conftest.hand_plan on the robot of a YAML, tabulated at NODES nodes."""
     robot = load_robot(config)
-    path = make_path(robot.path_config)
-    jp = solve_joint_path(robot, path, IKOptions(nodes=NODES))
-    timing = BSplineTiming(path.gamma_end, 12)
-    return Plan(
-        method="bspline",
-        t_f=t_f,
-        timing=timing,
-        params=timing.initial_guess(),
-        robot=robot,
-        path=path,
-        dynamics=build_path_dynamics(robot, jp),
-        status="test",
-        iterations=0,
-        build_time_s=0.0,
-        solve_time_s=0.0,
-        samples=0,
-    )
+    jp = solve_joint_path(robot, make_path(robot.path_config), IKOptions(nodes=NODES))
+    return conftest.hand_plan(robot, build_path_dynamics(robot, jp), t_f)
 
 
 def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
