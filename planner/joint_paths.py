@@ -30,7 +30,7 @@ from scipy.interpolate import PPoly, make_interp_spline
 
 from planner.config import check_keys, is_finite_number
 from planner.errors import ConfigError, PathError
-from planner.kinematics import IKOptions, JointPath, tool_motion
+from planner.kinematics import IKOptions, JointPath, tool_motions
 from planner.paths import PathSample
 from planner.robot import Robot
 
@@ -117,14 +117,12 @@ class JointSpacePath:
     def sample(self, gamma: np.ndarray) -> PathSample:
         """The tool's path at γ: forward kinematics of q(γ) and its γ-derivatives (m)."""
         gamma = np.atleast_1d(np.asarray(gamma, dtype=float))
-        q, d1, d2, d3 = self.joints(gamma)
-        model = self.robot.model
-        data = model.createData()
-        fid = self.robot.tool_frame_id
+        return self._sample(gamma, self.joints(gamma))
+
+    def _sample(self, gamma: np.ndarray, joints: tuple[np.ndarray, ...]) -> PathSample:
+        """The tool's path at γ from q(γ) and its γ-derivatives there (already evaluated)."""
         # With γ in place of time, the tool's "velocity, acceleration, jerk" are p', p'', p'''.
-        rows = [tool_motion(model, data, fid, q[k], d1[k], d2[k], d3[k]) for k in range(q.shape[0])]
-        p, dp, ddp, dddp = (np.array([r[i] for r in rows]).reshape(-1, 3) for i in range(4))
-        return PathSample(gamma, p, dp, ddp, dddp)
+        return PathSample(gamma, *tool_motions(self.robot, *joints))
 
     def check_range(self, gamma: np.ndarray, q: np.ndarray) -> None:
         """Refuse a path that leaves a joint's range at the given samples.
@@ -160,7 +158,7 @@ class JointSpacePath:
         gamma = np.linspace(0.0, self.gamma_end, max(opts.nodes, 3))
         q, d1, d2, d3 = self.joints(gamma)
         self.check_range(gamma, q)
-        sample = self.sample(gamma)
+        sample = self._sample(gamma, (q, d1, d2, d3))
         log.info("joint-space path: %d nodes, γ_f %.6g %s", gamma.size, self.gamma_end, self.unit)
         return JointPath(
             gamma=gamma,

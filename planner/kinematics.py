@@ -18,6 +18,7 @@ reported like any other singularity.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass, field
 from typing import Any
@@ -279,6 +280,29 @@ def tool_motion(
     return p, v, acc, jerk6[:3]
 
 
+def tool_motions(
+    robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, qddd: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`tool_motion` of the robot's tool frame at K instants.
+
+    Args:
+        robot: The robot.
+        q: Joint positions (K, nq), rad or m.
+        qd: Their time derivatives (K, nq); with γ in place of time, their γ-derivatives, and
+            the results are then the tool's γ-derivatives.
+        qdd: Second derivatives (K, nq).
+        qddd: Third derivatives (K, nq).
+
+    Returns:
+        Position (m), velocity (m/s), acceleration (m/s²) and jerk (m/s³), each (K, 3).
+    """
+    model = robot.model
+    data = model.createData()
+    rows = [tool_motion(model, data, robot.tool_frame_id, q[k], qd[k], qdd[k], qddd[k])
+            for k in range(q.shape[0])]
+    return tuple(np.array([r[i] for r in rows]).reshape(-1, 3) for i in range(4))
+
+
 def exact_configurations(
     robot: Robot, joint_path: JointPath, sample: PathSample, q_guess: np.ndarray
 ) -> np.ndarray:
@@ -317,17 +341,16 @@ def _reachable_without_null_rows(
     robot: Robot, q: np.ndarray, target_p: np.ndarray, target_R: np.ndarray | None,
     opts: IKOptions,
 ) -> bool:
-    """Whether the task rows alone (no null-space rows) reach the target from q."""
+    """Whether the task rows alone (no null-space rows) reach the target from q.
+
+    The same damped Newton as the path's, on the task rows only (a wide Jacobian), with
+    three times the iterations: it may have further to go.
+    """
     free = TaskMap(robot, q)
     free.null_rows = None
-    for _ in range(opts.max_iterations * 3):
-        J = free.jacobian_rows(q)
-        e = free.error(q, target_p, target_R)
-        if np.max(np.abs(e)) < 1e-10:
-            return True
-        step = J.T @ np.linalg.solve(J @ J.T + 1e-12 * np.eye(J.shape[0]), e)
-        q = q + step * min(1.0, 0.2 / max(np.max(np.abs(step)), 1e-300))
-    return False
+    longer = dataclasses.replace(opts, max_iterations=3 * opts.max_iterations)
+    _, err, _ = free.newton(q, target_p, target_R, longer)
+    return err <= 1e-10
 
 
 def _where(gamma: float, p: np.ndarray, unit: str) -> str:

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from planner.dynamics import PathDynamics, evaluate
-from planner.kinematics import exact_configurations, tool_motion
+from planner.kinematics import exact_configurations, tool_motions
 from planner.paths import Path
 from planner.robot import Robot
 from planner.timing import Timing
@@ -207,18 +207,6 @@ class Plan:
             t[-1] = self.t_f
         return self.sample_at(t)
 
-    def _tool_motion(
-        self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, qddd: np.ndarray
-    ) -> tuple[np.ndarray, ...]:
-        """Tool position, velocity, acceleration, jerk (K, 3) each: m, m/s, m/s², m/s³."""
-        model = self.robot.model
-        data = model.createData()
-        rows = [
-            tool_motion(model, data, self.robot.tool_frame_id, q[k], qd[k], qdd[k], qddd[k])
-            for k in range(q.shape[0])
-        ]
-        return tuple(np.array([r[i] for r in rows]).reshape(-1, 3) for i in range(4))
-
     def sample_at(self, t: np.ndarray, kinematics: bool = True) -> Trajectory:
         """The plan at given times (s).
 
@@ -245,7 +233,7 @@ class Plan:
                 q = jp.given.joints(g)[0]
             else:
                 q = exact_configurations(self.robot, jp, self.path.sample(g), v["q"].T)
-            ee, ee_d, ee_dd, ee_ddd = self._tool_motion(q, qd, qdd, qddd)
+            ee, ee_d, ee_dd, ee_ddd = tool_motions(self.robot, q, qd, qdd, qddd)
         else:
             q = v["q"].T.copy()
             ee = ee_d = ee_dd = ee_ddd = np.full((t.size, 3), np.nan)

@@ -437,7 +437,7 @@ def _check_inertial(urdf_path: Path, link: ET.Element) -> None:
         if eig.min() < -1e-12 * max(1.0, eig.max()):
             raise ModelError(
                 f"{urdf_path}: link '{name}' has an inertia that is not positive semi-definite "
-                f"(eigenvalues {np.round(np.linalg.eigvalsh(matrix), 9).tolist()} kg m^2); "
+                f"(eigenvalues {np.round(eig, 9).tolist()} kg m^2); "
                 "fix its <inertia>"
             )
 

@@ -260,7 +260,7 @@ class DirectModel:
             KinematicsError: If Newton does not reach the path at an instant.
         """
         if self.given is not None:
-            return self._given_joint_path(g)
+            return self._given_joint_path(g, sample)
         robot, data, tm, fid, opts = self.robot, self.data, self.tm, self.fid, self.opts
         K, nq = g.size, self.nq
         pose = robot.is_pose_task
@@ -305,14 +305,14 @@ class DirectModel:
                 tool_R[k] = M_tool.rotation
         return q, d1, d2, d3, tool_p, tool_R
 
-    def _given_joint_path(self, g: np.ndarray) -> tuple[Any, ...]:
-        """q(γ) and its derivatives from the joint-space path itself, and the tool there (FK)."""
+    def _given_joint_path(self, g: np.ndarray, sample: PathSample) -> tuple[Any, ...]:
+        """q(γ) and its derivatives from the joint-space path itself, and the tool there.
+
+        The tool where q puts it is the path's own sample (its forward kinematics), so it is
+        not computed again.
+        """
         q, d1, d2, d3 = self.given.joints(g)
-        tool_p = np.empty((g.size, 3))
-        for k in range(g.size):
-            pin.framesForwardKinematics(self.model, self.data, q[k])
-            tool_p[k] = self.data.oMf[self.fid].translation
-        return q, d1, d2, d3, tool_p, None
+        return q, d1, d2, d3, sample.p, None
 
     def _dynamics(
         self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, qddd: np.ndarray
