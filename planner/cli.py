@@ -339,10 +339,9 @@ def plan_options(args: argparse.Namespace) -> Any:
     return options
 
 
-def write_outputs(plan: Any, traj: Any, args: argparse.Namespace,
-                  outset: export.OutputSet) -> None:
+def write_outputs(plan: Any, traj: Any, args: argparse.Namespace, staging: Path,
+                  joint_trajectory: Path | None) -> None:
     """Stage the CSV, the figures, the page and the joint trajectory (the report is last)."""
-    staging = outset.staging
     export.write_trajectory_csv(traj, plan.robot, plan.path.unit, staging / export.TRAJECTORY_FILE)
     if not args.no_plots:
         from planner import plots
@@ -352,8 +351,8 @@ def write_outputs(plan: Any, traj: Any, args: argparse.Namespace,
         from planner import viewer
 
         viewer.write_html(plan, traj, staging / "playback.html")
-    if args.joint_trajectory is not None:
-        export.write_joint_trajectory(traj, outset.stage_for(args.joint_trajectory))
+    if joint_trajectory is not None:
+        export.write_joint_trajectory(traj, joint_trajectory)
 
 
 def _inputs(robot: Any) -> str:
@@ -468,9 +467,9 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     path = default_path(robot) if args.joint_path is None else read_csv(robot, args.joint_path)
     options = plan_options(args)
     out = args.out if args.out is not None else Path("out") / robot.name
-    _check_destination(args.joint_trajectory, out)
     # Everything is staged and moved into `out` as one set; a failure leaves the old set.
     with export.OutputSet(out) as outset:
+        jt_file = _stage_joint_trajectory(outset, args.joint_trajectory)
         progress = None if args.quiet else Progress()
         planning = time.monotonic()
         try:
@@ -482,7 +481,7 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         _check_output_size(result.t_f, args.rate)
         writing = time.monotonic()
         traj = result.sample(args.rate, hold_to_grid=args.hold_to_grid)
-        write_outputs(result, traj, args, outset)
+        write_outputs(result, traj, args, outset.staging, jt_file)
         extra = {
             "command": ["planner", *argv],
             "rate_hz": args.rate,
@@ -503,20 +502,21 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     return EXIT_OK
 
 
-def _check_destination(file: Path | None, out: Path) -> None:
-    """A --joint-trajectory FILE outside --out needs a writable folder, checked before planning.
+def _stage_joint_trajectory(outset: export.OutputSet, file: Path | None) -> Path | None:
+    """Where --joint-trajectory FILE is written, checked before planning.
 
     Raises:
-        UsageError: Naming the folder.
+        UsageError: If FILE's folder does not exist or is not writable.
     """
-    if file is None or file.resolve().parent == out.resolve():
-        return
-    folder = file.resolve().parent
-    if not folder.is_dir() or not os.access(folder, os.W_OK):
+    if file is None:
+        return None
+    try:
+        return outset.stage_for(file)
+    except PermissionError as exc:
         raise UsageError(
-            f"--joint-trajectory {file}: the folder {folder} does not exist or is not writable; "
-            "create it or give another path"
-        )
+            f"--joint-trajectory {file}: the folder {exc.filename} does not exist or is not "
+            "writable; create it or give another path"
+        ) from exc
 
 
 def _check_output_size(t_f: float, rate: float) -> None:

@@ -144,11 +144,18 @@ class OutputSet:
         """Where to write a file for ``destination``.
 
         In the folder, it is a member of the set; elsewhere, it is moved there at commit and
-        is not counted in the set.
+        is not counted in the set. Call it before the work that makes the file, so that an
+        unwritable destination fails first.
+
+        Raises:
+            PermissionError: If the destination's folder does not exist or is not writable.
         """
         destination = Path(destination)
-        if destination.resolve().parent == self.folder.resolve():
+        folder = destination.resolve().parent
+        if folder == self.folder.resolve():
             return self.staging / destination.name
+        if not folder.is_dir() or not os.access(folder, os.W_OK):
+            raise PermissionError(13, "the folder does not exist or is not writable", str(folder))
         name = f"external-{len(self.elsewhere)}-{destination.name}"
         self.elsewhere[name] = destination
         return self.staging / name
