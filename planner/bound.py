@@ -7,9 +7,11 @@ rest-to-rest timing (one 2-D LP per stage). If every real plan satisfies the rel
 inequalities, no real plan is faster than the relaxed optimum: its time is a lower bound on the
 minimum time, whatever the optimiser's timing family.
 
-**What is kept**, each as an outer approximation, so that the real feasible set lies inside:
+**What is kept**, each as an outer approximation, so that the real feasible set lies inside
+(every limit says how, planner.limits ``Limit.relaxation``):
 
 * Joint speed |q'_j| γ̇ <= v̄_j (toppra ``JointVelocityConstraint``): exact.
+* Tool speed |p'| γ̇ <= v̄ where given: x <= (v̄ / |p'|)², exact, in the domain X below.
 * Joint acceleration |q'_j γ̈ + q''_j γ̇²| <= ā_j where given (``JointAccelerationConstraint``):
   exact.
 * Drive torque |T_c,j| <= T̄_j (T̄ = N K_m Ī with a drive, the URDF effort without one), where
@@ -32,7 +34,8 @@ minimum time, whatever the optimiser's timing family.
   that joint's voltage limit is dropped.
 
 **What is dropped** (which only enlarges the feasible set): jerk, the current rate (except
-inside the voltage bound above), the RMS current, and joint ranges (fixed by the path).
+inside the voltage bound above), the RMS current, the drive power U I (third order through
+L dI/dt, and not convex in (γ̈, γ̇²) even without it), and joint ranges (fixed by the path).
 
 **Per-joint rest-to-rest times.** Dropping jerk makes the bound weak on jerk-limited moves, so
 a second, independent bound is added. Every real plan moves joint j from rest (zero velocity
@@ -110,6 +113,16 @@ from toppra.interpolator import AbstractGeometricPath
 
 from planner.dynamics import PathDynamics
 from planner.errors import InfeasibleError, SolverError
+from planner.limits import (
+    AccelerationBound,
+    Dropped,
+    Limit,
+    Relaxation,
+    SpeedCap,
+    TorqueLike,
+    all_limits,
+    check_at_rest,
+)
 
 log = logging.getLogger(__name__)
 
@@ -247,11 +260,12 @@ class BoundResult:
         """The limits the bound does not certify, ``kind[joint]`` (e.g. ``jerk[rail]``).
 
         These are the limits the TOPP-RA relaxation drops (``dropped`` without the reasons):
-        jerk, current rate, RMS current, and a voltage whose L dI/dt term is unbounded. None of
-        the bounds enforces them along the path, so ``t_f`` does not grow with them: how much
-        they lengthen the true minimum time is not measured. ``jerk[j]`` is listed even when
-        ``source`` is ``ruckig[j]``: that time accounts for joint j's jerk limit on its own
-        rest-to-rest move only, not for the jerk along the path (see the class docstring).
+        jerk, current rate, RMS current, power, and a voltage whose L dI/dt term is unbounded.
+        None of the bounds enforces them along the path, so ``t_f`` does not grow with them:
+        how much they lengthen the true minimum time is not measured. ``jerk[j]`` is listed
+        even when ``source`` is ``ruckig[j]``: that time accounts for joint j's jerk limit on
+        its own rest-to-rest move only, not for the jerk along the path (see the class
+        docstring).
         """
         return [d.split(":", 1)[0].strip() for d in self.dropped]
 
@@ -426,16 +440,27 @@ class RelaxedRows:
     dropped: list[str]
 
 
+def _relaxations(dynamics: PathDynamics) -> list[tuple[Limit, Relaxation]]:
+    """Every limit of the robot with the relaxation it gives (planner.limits)."""
+    return [(lim, lim.relaxation()) for lim in all_limits(dynamics.robot)]
+
+
 def speed_bound(dynamics: PathDynamics, gamma: np.ndarray) -> np.ndarray:
-    """x̄(γ) = γ̇_max² = min_j (v̄_j / |q'_j|)² at γ, capped at X_CAP."""
-    dq = np.abs(dynamics.at(gamma)["dq"])
-    vbar = np.array([j.velocity_limit for j in dynamics.robot.joints])[:, None]
-    ratio = np.where(dq > 0, vbar / np.where(dq > 0, dq, 1.0), np.inf)
-    return np.minimum(ratio.min(axis=0) ** 2, X_CAP)
+    """x̄(γ) = γ̇_max² = min over the speed caps of (bound / |w(γ)|)², capped at X_CAP.
+
+    The caps are the joint speeds (w = q'_j) and the tool speed (w = |p'|), where limited.
+    """
+    v = dynamics.at(gamma)
+    ratio = np.full(np.size(gamma), np.inf)
+    for _, cap in _relaxations(dynamics):
+        if isinstance(cap, SpeedCap):
+            w = np.abs(v[cap.table][cap.row])
+            ratio = np.minimum(ratio, np.where(w > 0, cap.bound / np.where(w > 0, w, 1.0), np.inf))
+    return np.minimum(ratio**2, X_CAP)
 
 
 def velocity_limited_time(dynamics: PathDynamics, samples: int = 20001) -> float:
-    """The minimum time under the joint speed limits alone, ∫ dγ / γ̇_max(γ) (s).
+    """The minimum time under the speed limits alone (joints, tool), ∫ dγ / γ̇_max(γ) (s).
 
     Args:
         dynamics: The path dynamics.
@@ -448,61 +473,40 @@ def velocity_limited_time(dynamics: PathDynamics, samples: int = 20001) -> float
     return float(np.trapezoid(1.0 / np.sqrt(speed_bound(dynamics, gamma)), gamma))
 
 
+def _friction_terms(dynamics: PathDynamics, v: dict[str, np.ndarray], j: int) -> list[_Term]:
+    """The friction and contact terms of joint j's drive torque on the grid."""
+    robot = dynamics.robot
+    contact, fr = robot.contact, robot.joints[j].friction
+    dq = v["dq"][j]
+    sq = np.sign(dq)
+    terms = []
+    if fr.coulomb > 0:
+        terms.append(
+            _Term(sq, np.full_like(dq, fr.coulomb), "tanh", np.abs(dq) / fr.smoothing_velocity)
+        )
+    if fr.viscous > 0:
+        terms.append(_Term(sq, fr.viscous * np.abs(dq), "sqrt"))
+    if contact.force > 0:
+        jc = v["jc"][j]
+        terms.append(
+            _Term(np.sign(jc), contact.force * np.abs(jc), "contact", v["s"][0],
+                  contact.smoothing_velocity)
+        )
+    return terms
+
+
 def _limits(dynamics: PathDynamics, v: dict[str, np.ndarray]) -> tuple[list[_Limit], list[str]]:
     """The torque-like limits the relaxation keeps, and the names of those it drops."""
-    robot = dynamics.robot
-    contact = robot.contact
     limits, dropped = [], []
-    for j, spec in enumerate(robot.joints):
-        dq = v["dq"][j]
-        sq = np.sign(dq)
-        fr = spec.friction
-        terms = []
-        if fr.coulomb > 0:
-            terms.append(
-                _Term(sq, np.full_like(dq, fr.coulomb), "tanh", np.abs(dq) / fr.smoothing_velocity)
-            )
-        if fr.viscous > 0:
-            terms.append(_Term(sq, fr.viscous * np.abs(dq), "sqrt"))
-        if contact.force > 0:
-            jc = v["jc"][j]
-            terms.append(
-                _Term(
-                    np.sign(jc),
-                    contact.force * np.abs(jc),
-                    "contact",
-                    v["s"][0],
-                    contact.smoothing_velocity,
-                )
-            )
-        limits.append(_Limit(f"torque[{spec.name}]", j, spec.torque_limit, terms))
-        d = spec.drive
-        if d is None:
-            continue
-        if d.inductance > 0 and d.current_rate_limit is None:
-            dropped.append(f"voltage[{spec.name}]: no current-rate limit bounds L dI/dt")
-            continue
-        slack = d.inductance * (d.current_rate_limit or 0.0)
-        back_emf = d.gear_ratio * d.torque_per_amp * d.back_emf_constant / d.resistance
-        limits.append(
-            _Limit(
-                f"voltage[{spec.name}]",
-                j,
-                d.torque_per_amp * (d.voltage_limit + slack) / d.resistance,
-                [*terms, _Term(sq, back_emf * np.abs(dq), "sqrt")],
-            )
-        )
-    for spec in robot.joints:
-        if spec.jerk_limit is not None:
-            dropped.append(
-                f"jerk[{spec.name}]: third order, not a TOPP-RA constraint (only in the "
-                "joint's own rest-to-rest time)"
-            )
-        d = spec.drive
-        if d is not None and d.current_rate_limit is not None:
-            dropped.append(f"current_rate[{spec.name}]: third order (used inside the voltage)")
-        if d is not None and d.rms_current_limit is not None:
-            dropped.append(f"rms_current[{spec.name}]: an integral over the motion")
+    for lim, r in _relaxations(dynamics):
+        if isinstance(r, Dropped):
+            dropped.append(f"{lim.name}: {r.reason}")
+        elif isinstance(r, TorqueLike):
+            terms = _friction_terms(dynamics, v, r.index)
+            if r.back_emf:
+                terms.append(_Term(np.sign(v["dq"][r.index]), r.back_emf * np.abs(v["dq"][r.index]),
+                                   "sqrt"))
+            limits.append(_Limit(lim.name, r.index, r.bound, terms))
     return limits, dropped
 
 
@@ -631,30 +635,6 @@ def relaxation_margins(
     return out
 
 
-def _check_rest(dynamics: PathDynamics) -> None:
-    """Raise InfeasibleError if the arm cannot hold still at the start or the end.
-
-    At rest (γ̇ = γ̈ = 0) the smoothed friction and the contact force vanish, so the drive
-    torque is g(γ) and the voltage R g / (N K_m); both must be within their limits there.
-    """
-    v = dynamics.at(np.array([0.0, dynamics.gamma_end]))
-    for j, spec in enumerate(dynamics.robot.joints):
-        bounds = [("torque", spec.torque_limit, "N m")]
-        d = spec.drive
-        if d is not None:
-            bounds.append(("voltage", d.torque_per_amp * d.voltage_limit / d.resistance, "N m"))
-        for k, gam in enumerate((0.0, dynamics.gamma_end)):
-            g = abs(float(v["g"][j][k]))
-            for kind, bound, unit in bounds:
-                if g > bound:
-                    raise InfeasibleError(
-                        f"the path is infeasible even at rest: at γ = {gam:.6g} joint "
-                        f"'{spec.name}' needs {g:.4g} {unit} to hold still against gravity, "
-                        f"more than its {kind} limit allows ({bound:.4g} {unit}); the motion "
-                        "must start and stop at rest there (stronger drive, or move the path)"
-                    )
-
-
 def _static_culprit(dynamics: PathDynamics, gamma: float) -> str:
     """Describe the joint whose holding torque is largest relative to its limit at γ."""
     v = dynamics.at(np.array([gamma]))
@@ -673,22 +653,29 @@ def _constraints(
     dynamics: PathDynamics, gamma: np.ndarray, xdom: np.ndarray, scheme: str
 ) -> tuple[list[Any], list[str], RelaxedRows]:
     """The toppra constraints of the relaxation on the grid, X being the chord domain."""
-    robot = dynamics.robot
+    nq = dynamics.robot.nq
     rows = relaxed_rows(dynamics, gamma, xdom)
-    vlim = np.array([j.velocity_limit for j in robot.joints])
+    relaxations = _relaxations(dynamics)
+    # Joint speeds through toppra's own constraint; the tool speed cap is in X (xdom).
+    vlim = np.full(nq, np.inf)
+    alim = np.full(nq, NO_LIMIT)
+    kept, accelerations = [], []
+    for lim, r in relaxations:
+        if isinstance(r, SpeedCap):
+            kept.append(lim.name)
+            if r.table == "dq":
+                vlim[r.row] = r.bound
+        elif isinstance(r, AccelerationBound):
+            alim[r.index] = r.bound
+            accelerations.append(lim.name)
     cons: list[Any] = [toppra.constraint.JointVelocityConstraint(vlim)]
-    kept = [f"velocity[{j.name}]" for j in robot.joints]
-    alim = [j.acceleration_limit for j in robot.joints]
-    if any(x is not None for x in alim):
+    if accelerations:
         cons.append(
-            toppra.constraint.JointAccelerationConstraint(
-                np.array([NO_LIMIT if x is None else x for x in alim]),
-                discretization_scheme=SCHEMES[scheme],
-            )
+            toppra.constraint.JointAccelerationConstraint(alim,
+                                                          discretization_scheme=SCHEMES[scheme])
         )
-        kept += [f"acceleration[{j.name}]" for j in robot.joints if j.acceleration_limit]
     cons.append(TableRowsConstraint(gamma, (rows.a, rows.b, rows.c), xdom, SCHEMES[scheme]))
-    return cons, kept + rows.limits, rows
+    return cons, kept + accelerations + rows.limits, rows
 
 
 def _reachable_upper(sw: Any, K: np.ndarray) -> np.ndarray:
@@ -1015,7 +1002,7 @@ def lower_bound(
         SolverError: If toppra fails numerically.
     """
     t0 = time.perf_counter()
-    _check_rest(dynamics)
+    check_at_rest(dynamics.tables, dynamics.robot, dynamics.gamma)
     fine = _bound_on_grid(dynamics, gridpoints, scheme, passes, tolerance)
     t_coarse = None
     n_coarse = None

@@ -416,11 +416,11 @@ def summary(plan: Any, files: list[Path], rate: float, rows: int, times: dict[st
                 "may overstate it",
                 width=100, initial_indent=" " * 14, subsequent_indent=" " * 14,
             )
-    for key, label in (("bound_error", "lower bound"), ("simulation_error", "simulation")):
-        if key in plan.extras:
-            lines.append(f"{label:<13} not available: {plan.extras[key]}")
+    for error, label in ((plan.bound_error, "lower bound"), (plan.simulation_error, "simulation")):
+        if error is not None:
+            lines.append(f"{label:<13} not available: {error}")
     lines += [f"warning       {text}" for text in plan.warnings]
-    sim = plan.extras.get("simulation")
+    sim = plan.simulation
     if sim is not None:
         lines.append(
             f"simulation    open-loop from the planned {_inputs(plan.robot)}: joints within "
@@ -584,9 +584,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         return _fail(str(exc), EXIT_INPUT)
     except SolverError as exc:
-        return _fail(str(exc), EXIT_SOLVER)
+        return _fail(with_flags(exc), EXIT_SOLVER)
     except PlannerError as exc:
-        return _fail(str(exc), EXIT_INPUT)
+        return _fail(with_flags(exc), EXIT_INPUT)
     except BrokenPipeError:
         # The reader of stdout went away (`| head`); the outputs are written. Keep Python from
         # complaining about the closed pipe at exit.
@@ -602,6 +602,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+#: The flag of each planner option (PlanOptions field) the command line sets.
+OPTION_FLAGS = {
+    "method": "--method",
+    "nodes": "--samples",
+    "control_points": "--control-points",
+    "max_control_points": "--max-control-points",
+    "paper_samples": "--paper-samples",
+    "seed": "--seed",
+}
+
+
+def with_flags(exc: PlannerError) -> str:
+    """The error's message with the planner options it names written as this CLI's flags."""
+    text = str(exc)
+    for option in exc.options:
+        if option in OPTION_FLAGS:
+            text = text.replace(f"PlanOptions.{option}", OPTION_FLAGS[option])
+    return text
 
 
 def _fail(message: str, code: int) -> int:

@@ -28,6 +28,7 @@ DRIVE_KEYS = [
     "current_rate_limit",
     "rms_current_limit",
     "speed_limit",
+    "power_limit",
 ]
 
 
@@ -47,6 +48,7 @@ class Drive:
         current_rate_limit: |dI/dt| bound (A/s), or None for no bound.
         rms_current_limit: bound on sqrt(mean I²) over the motion (A), or None.
         speed_limit: |q̇_m| bound at the motor shaft (rad/s), or None.
+        power_limit: |U I| bound, the electrical power the amplifier delivers (W), or None.
     """
 
     gear_ratio: float
@@ -60,6 +62,7 @@ class Drive:
     current_rate_limit: float | None = None
     rms_current_limit: float | None = None
     speed_limit: float | None = None
+    power_limit: float | None = None
 
     @property
     def armature(self) -> float:
@@ -144,4 +147,5 @@ def read_drive(section: dict[str, Any], where: str) -> Drive:
         current_rate_limit=opt("current_rate_limit", "A/s"),
         rms_current_limit=opt("rms_current_limit", "A"),
         speed_limit=opt("speed_limit", "rad/s at the motor shaft"),
+        power_limit=opt("power_limit", "W"),
     )

@@ -14,8 +14,8 @@ and their γ-derivatives come from ``computeRNEADerivatives``::
 
 so that dτ_rb/dt = m'γ̇γ̈ + mγ⃛ + c'γ̇³ + 2cγ̇γ̈ + g'γ̇ exactly. Friction needs q', q''; the tool
 contact needs j = J_linᵀ p' and s = |p'|² (p' the tool's world velocity per unit γ) and their
-derivatives. The tables are interpolated in γ by cubic B-splines (CasADi ``interpolant``), usable
-both numerically and inside a CasADi problem.
+derivatives, the tool's speed |p'| γ̇ the table |p'|. The tables are interpolated in γ by cubic
+B-splines (CasADi ``interpolant``), usable both numerically and inside a CasADi problem.
 """
 
 from __future__ import annotations
@@ -37,11 +37,7 @@ WORLD = pin.ReferenceFrame.WORLD
 
 #: Per-joint tables (each (nq, N)); then the scalar tables (each (1, N)).
 JOINT_TABLES = ["q", "dq", "ddq", "dddq", "m", "dm", "c", "dc", "g", "dg", "jc", "djc"]
-SCALAR_TABLES = ["s", "ds"]
-
-
-def _skew(p: np.ndarray) -> np.ndarray:
-    return np.array([[0, -p[2], p[1]], [p[2], 0, -p[0]], [-p[1], p[0], 0]])
+SCALAR_TABLES = ["s", "ds", "dp_norm"]
 
 
 def tabulate(robot: Robot, jp: JointPath) -> dict[str, np.ndarray]:
@@ -89,12 +85,14 @@ def tabulate(robot: Robot, jp: JointPath) -> dict[str, np.ndarray]:
         dJw = motion_matrix(pin.getFrameJacobianTimeVariation(model, data, fid, WORLD), nq)
         p = data.oMf[fid].translation
         pd, pdd = jp.tool_dp[k], jp.tool_ddp[k]
-        J_lin = Jw[:3] - _skew(p) @ Jw[3:]
-        dJ_lin = dJw[:3] - _skew(pd) @ Jw[3:] - _skew(p) @ dJw[3:]
+        J_lin = Jw[:3] - pin.skew(p) @ Jw[3:]
+        dJ_lin = dJw[:3] - pin.skew(pd) @ Jw[3:] - pin.skew(p) @ dJw[3:]
         out["jc"][:, k] = J_lin.T @ pd
         out["djc"][:, k] = dJ_lin.T @ pd + J_lin.T @ pdd
     out["s"] = np.einsum("ij,ij->i", jp.tool_dp, jp.tool_dp)[None, :]
     out["ds"] = 2 * np.einsum("ij,ij->i", jp.tool_dp, jp.tool_ddp)[None, :]
+    # |p'| itself rather than sqrt(s) in the problem: smooth where the tool stands still.
+    out["dp_norm"] = np.sqrt(out["s"])
     return out
 
 
@@ -247,26 +245,30 @@ def evaluate(robot: Robot, v: dict[str, Any], gd: Any, gdd: Any, gddd: Any) -> d
         gddd: γ⃛.
 
     Returns:
-        Dict with qd, qdd, qddd, torque, torque_rate (rows per joint) and, per joint with a
-        drive, lists ``current``, ``current_rate``, ``voltage``, ``motor_speed`` (None where
-        a joint has no drive).
+        The limits' Motion (planner.limits): qd, qdd, qddd, torque, torque_rate (rows per
+        joint) and tool_speed (m/s, one row); and, per joint with a drive, lists ``current``,
+        ``current_rate``, ``voltage``, ``power``, ``motor_speed`` (None where a joint has no
+        drive).
     """
     qd, qdd, qddd = joint_motion(v, gd, gdd, gddd)
     T = drive_torque(robot, v, gd, gdd)
     Td = drive_torque_rate(robot, v, gd, gdd, gddd)
-    out: dict[str, Any] = {"qd": qd, "qdd": qdd, "qddd": qddd, "torque": T, "torque_rate": Td}
-    cur, cur_d, volt, speed = [], [], [], []
+    out: dict[str, Any] = {"qd": qd, "qdd": qdd, "qddd": qddd, "torque": T, "torque_rate": Td,
+                           "tool_speed": v["dp_norm"] * gd}
+    cur, cur_d, volt, power, speed = [], [], [], [], []
     for j, spec in enumerate(robot.joints):
         d = spec.drive
         if d is None:
             cur.append(None)
             cur_d.append(None)
             volt.append(None)
+            power.append(None)
             speed.append(None)
             continue
         cur.append(d.current(T[j, :]))
         cur_d.append(d.current_rate(Td[j, :]))
         volt.append(d.voltage(qd[j, :], T[j, :], Td[j, :]))
+        power.append(volt[-1] * cur[-1])
         speed.append(d.motor_speed(qd[j, :]))
-    out.update(current=cur, current_rate=cur_d, voltage=volt, motor_speed=speed)
+    out.update(current=cur, current_rate=cur_d, voltage=volt, power=power, motor_speed=speed)
     return out

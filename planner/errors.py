@@ -8,7 +8,31 @@ from __future__ import annotations
 
 
 class PlannerError(Exception):
-    """Base class of every error this package raises on purpose."""
+    """Base class of every error this package raises on purpose.
+
+    The message is complete on its own; the parts a caller may act on are also kept as data.
+    A hint that names a planner option writes it ``PlanOptions.<field>`` and lists the field
+    in ``options``, so that a front end can name its own flag instead (the CLI does).
+
+    Args:
+        message: What is wrong, where and how to fix it.
+        where: Where, as data: e.g. ``{"joint": "elbow", "gamma": 1.2}`` (SI units).
+        hint: How to fix it, if it is a separate clause of the message.
+        options: The PlanOptions fields the message names.
+    """
+
+    def __init__(
+        self,
+        message: str = "",
+        *,
+        where: dict[str, object] | None = None,
+        hint: str | None = None,
+        options: tuple[str, ...] = (),
+    ) -> None:
+        super().__init__(message)
+        self.where = dict(where or {})
+        self.hint = hint
+        self.options = tuple(options)
 
 
 class ConfigError(PlannerError):
@@ -34,8 +58,8 @@ class InfeasibleError(PlannerError):
 class SolverError(PlannerError):
     """The optimiser did not converge, or its plan fails the dense-grid check."""
 
-    def __init__(self, message: str, status: str = "", worst: str = "") -> None:
-        super().__init__(message)
+    def __init__(self, message: str, status: str = "", worst: str = "", **data: object) -> None:
+        super().__init__(message, **data)  # type: ignore[arg-type]
         self.status = status
         self.worst = worst
 

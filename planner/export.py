@@ -24,6 +24,7 @@ column                unit
 ``current_<joint>``   A, armature current (joints with a drive only)
 ``current_d_<joint>`` A/s, dI/dt (joints with a drive only)
 ``voltage_<joint>``   V, terminal voltage (joints with a drive only)
+``power_<joint>``     W, electrical power U I (joints with a drive only)
 ``ee_x, ee_y, ee_z``  m, the tool frame's origin in the world frame
 ====================  =====================================================================
 
@@ -233,12 +234,7 @@ def joint_units(robot: Robot) -> dict[str, tuple[str, str]]:
     Returns:
         ``{name: ("rad", "N m")}`` for revolute joints, ``("m", "N")`` for prismatic ones.
     """
-    out = {}
-    for j in robot.joints:
-        # JointModelPX/PY/PZ, JointModelPrismaticUnaligned (planar joints are not accepted).
-        short = robot.model.joints[robot.model.getJointId(j.name)].shortname()
-        out[j.name] = ("m", "N") if short.startswith("JointModelP") else ("rad", "N m")
-    return out
+    return {j.name: (j.unit, j.force_unit) for j in robot.joints}
 
 
 def trajectory_columns(
@@ -277,6 +273,7 @@ def trajectory_columns(
                 (f"current_{name}", "A", traj.current[:, j]),
                 (f"current_d_{name}", "A/s", traj.current_rate[:, j]),
                 (f"voltage_{name}", "V", traj.voltage[:, j]),
+                (f"power_{name}", "W", traj.power[:, j]),
             ]
     cols += [(f"ee_{a}", "m", traj.ee[:, i]) for i, a in enumerate("xyz")]
     return cols
@@ -434,6 +431,7 @@ def robot_parameters(robot: Robot) -> dict[str, Any]:
         "initial_configuration": robot.initial_configuration,
         "masses": robot.masses(),
         "contact": dataclasses.asdict(robot.contact),
+        "tool_speed_limit": robot.tool_speed_limit,
         "joints": joints,
     }
 
@@ -468,11 +466,11 @@ def report_dict(
         "limits": [lim.as_dict() for lim in plan.limits],
         "verification": plan.verification,
         "lower_bound": plan.lower_bound,
-        "lower_bound_error": plan.extras.get("bound_error"),
-        "simulation_error": plan.extras.get("simulation_error"),
+        "lower_bound_error": plan.bound_error,
+        "simulation_error": plan.simulation_error,
         "gap": plan.gap,
         "gap_does_not_certify": plan.uncertified_active,
-        "lower_bound_source": getattr(plan.extras.get("bound"), "source", None),
+        "lower_bound_source": None if plan.bound is None else plan.bound.source,
         "warnings": plan.warnings,
         "path": {
             "type": plan.path.kind,
@@ -488,7 +486,7 @@ def report_dict(
         # The start is the joint path's first configuration; no task is solved for.
         out["model"]["task"] = []
         out["model"]["initial_configuration"] = plan.dynamics.joint_path.q[0]
-    sim = plan.extras.get("simulation")
+    sim = plan.simulation
     if sim is not None:
         out["simulation"] = {
             "summary": sim.summary(),

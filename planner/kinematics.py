@@ -195,7 +195,7 @@ class TaskMap:
         dq = solve(r1)
         # Classical acceleration drift a(q, q', 0) = J' q'.
         pin.forwardKinematics(model, data, q, dq, zero)
-        drift2 = _classical(model, data, fid)
+        drift2 = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector
         ddq = solve(r2 - drift2)
         # Jerk drift: the tool's jerk with q''' = 0 (linear and angular rows).
         _, v_lin, acc_lin, drift3 = _frame_motion(model, data, fid, q, dq, ddq, zero)
@@ -212,13 +212,6 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def motion_matrix(a: np.ndarray, nv: int) -> np.ndarray:
     """A 6 × nv matrix from Pinocchio (which returns a flat 6-vector when nv = 1)."""
     return np.asarray(a).reshape(6, nv)
-
-
-def _classical(model: pin.Model, data: pin.Data, fid: int) -> np.ndarray:
-    """6-D classical acceleration [a_lin + ω × v; α] of a frame, world-aligned."""
-    v = pin.getFrameVelocity(model, data, fid, LWA)
-    a = pin.getFrameAcceleration(model, data, fid, LWA)
-    return np.concatenate([a.linear + _cross(v.angular, v.linear), a.angular])
 
 
 def _frame_motion(
@@ -332,7 +325,8 @@ def exact_configurations(
             raise KinematicsError(
                 f"inverse kinematics misses the path by {err:.3g} m (or rad) at "
                 f"γ = {sample.gamma[k]:.6g}: the joint-path grid is too coarse there; "
-                "increase --samples (PlanOptions.nodes)"
+                "increase PlanOptions.nodes",
+                where={"gamma": float(sample.gamma[k])}, options=("nodes",),
             )
     return out
 
@@ -375,8 +369,8 @@ def solve_joint_path(robot: Robot, path: Path, options: IKOptions | None = None)
     opts = options or IKOptions()
     if opts.nodes < 3:
         raise KinematicsError(
-            f"IK grid of {opts.nodes} nodes: need at least 3; raise --samples "
-            "(PlanOptions.nodes, default 2001)"
+            f"IK grid of {opts.nodes} nodes: need at least 3; raise PlanOptions.nodes "
+            "(default 2001)", options=("nodes",),
         )
     gamma = np.linspace(0.0, path.gamma_end, opts.nodes)
     sample = path.sample(gamma)
@@ -427,8 +421,9 @@ def solve_joint_path(robot: Robot, path: Path, options: IKOptions | None = None)
         if k > 0 and jump > opts.branch_jump:
             raise KinematicsError(
                 f"inverse kinematics jumped branch {where}: the solution moved {jump:.3g} rad "
-                f"(or m) from its prediction; refine the grid (--samples (PlanOptions.nodes) > "
-                f"{opts.nodes}) or keep the path away from singular configurations"
+                f"(or m) from its prediction; refine the grid (PlanOptions.nodes > "
+                f"{opts.nodes}) or keep the path away from singular configurations",
+                where={"gamma": float(gamma[k])}, options=("nodes",),
             )
         s = np.linalg.svd(Jx, compute_uv=False)
         sig[k] = s[-1]

@@ -31,14 +31,13 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from planner.export import atomic_write, joint_units
-from planner.limits import all_limits
+from planner.limits import ACTIVE_MARGIN, all_limits
 from planner.result import Plan, Trajectory
 
 log = logging.getLogger(__name__)
 
 DPI = 110
 OFF_SCALE = 6.0  # a limit above this many times the peak is written, not drawn
-ACTIVE_MARGIN = 1e-3  # 1 − peak/bound below this: the limit is reached
 COLORS = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown"]
 AXES = "xyz"
 FIGURES = ["path.png", "timing.png", "joints.png", "cartesian.png", "drives.png"]
@@ -86,8 +85,12 @@ def _save(fig: Figure, path: Path) -> Path:
 
 
 def _bounds(plan: Plan) -> dict[tuple[str, str], float]:
-    """Bound of every limit, keyed by (kind, joint)."""
-    return {(lim.kind, lim.joint): lim.bound for lim in all_limits(plan.robot)}
+    """Bound of every limit, keyed by (the Trajectory signal it bounds, joint).
+
+    A pointwise limit is keyed by its panel (planner.limits), an integral one by its kind.
+    """
+    return {(lim.kind if lim.integral else lim.panel, lim.joint): lim.bound
+            for lim in all_limits(plan.robot)}
 
 
 def _limit_lines(ax: Axes, values: np.ndarray, bound: float | None, unit: str) -> str:
@@ -231,9 +234,9 @@ def joints_figure(plan: Plan, traj: Trajectory, path: Path) -> Path:
         u = units[name][0]
         rows = [
             (traj.q[:, c], "q", u, None),
-            (traj.qd[:, c], "dq/dt", f"{u}/s", bounds.get(("velocity", name))),
-            (traj.qdd[:, c], "d²q/dt²", f"{u}/s²", bounds.get(("acceleration", name))),
-            (traj.qddd[:, c], "d³q/dt³", f"{u}/s³", bounds.get(("jerk", name))),
+            (traj.qd[:, c], "dq/dt", f"{u}/s", bounds.get(("qd", name))),
+            (traj.qdd[:, c], "d²q/dt²", f"{u}/s²", bounds.get(("qdd", name))),
+            (traj.qddd[:, c], "d³q/dt³", f"{u}/s³", bounds.get(("qddd", name))),
         ]
         color = COLORS[c % len(COLORS)]
         for r, (y, label, unit, bound) in enumerate(rows):
@@ -265,8 +268,9 @@ def cartesian_figure(plan: Plan, traj: Trajectory, path: Path) -> Path:
         (traj.ee_dd, "acceleration", "m/s²"),
         (traj.ee_ddd, "jerk", "m/s³"),
     ]
+    speed_limit = _bounds(plan).get(("tool_speed", plan.robot.tool_frame))
     fig, axes = _figure(3, 1, 7.5, 7.5)
-    for ax, (v, name, unit) in zip(axes[:, 0], rows, strict=True):
+    for r, (ax, (v, name, unit)) in enumerate(zip(axes[:, 0], rows, strict=True)):
         scale = max(float(np.abs(v).max()), 1e-300)
         still = []
         for k, axis in enumerate(AXES):
@@ -278,14 +282,18 @@ def cartesian_figure(plan: Plan, traj: Trajectory, path: Path) -> Path:
         ax.set_ylabel(f"{name} ({unit})")
         title = f"tool {name}" + (f" ({', '.join(still)} ≡ 0)" if still else "")
         ax.legend(loc="upper left", fontsize=8, ncol=4)
-        _note(ax, _limit_lines(ax, np.linalg.norm(v, axis=1), None, unit), title)
+        bound = speed_limit if r == 0 else None  # the tool speed limit bounds the norm
+        _note(ax, _limit_lines(ax, np.linalg.norm(v, axis=1), bound, unit), title)
     fig.suptitle(f"Cartesian motion of '{plan.robot.tool_frame}', t_f = {plan.t_f:.4f} s")
     _finish(axes)
     return _save(fig, path)
 
 
 def drives_figure(plan: Plan, traj: Trajectory, path: Path) -> Path:
-    """Per joint: torque, current, current rate and voltage, limits dashed (Figs. 12–14)."""
+    """Per joint: torque, current, current rate, voltage (and power), limits dashed (Figs. 12–14).
+
+    The power row appears when a drive has a power limit.
+    """
     bounds = _bounds(plan)
     units = joint_units(plan.robot)
     names = traj.joint_names
@@ -293,11 +301,14 @@ def drives_figure(plan: Plan, traj: Trajectory, path: Path) -> Path:
     kinds: list[tuple[str, str, Any]] = [("torque", "T_c", None)]
     if driven:
         kinds += [("current", "I", "A"), ("current_rate", "dI/dt", "A/s"), ("voltage", "U", "V")]
+    if any(panel == "power" for panel, _ in bounds):
+        kinds.append(("power", "U I", "W"))
     arrays = {
         "torque": traj.torque,
         "current": traj.current,
         "current_rate": traj.current_rate,
         "voltage": traj.voltage,
+        "power": traj.power,
     }
     fig, axes, at = _joint_grid(len(kinds), len(names), 2.1)
     for c, (name, spec) in enumerate(zip(names, plan.robot.joints, strict=True)):

@@ -30,7 +30,7 @@ def drive_model(dynamics: PathDynamics, limits: list[Limit], rms: list[Limit]) -
     Args:
         dynamics: The path dynamics (for the table layout and the robot's models).
         limits: Pointwise limits, each giving one output row value/bound.
-        rms: RMS limits, each giving one output row I²/Ī_c².
+        rms: RMS limits, each giving one output row value²/bound² (I²/Ī_c²).
 
     Returns:
         ``drive_model(tables, gamma_tau, gamma_tautau, gamma_taututau, t_f)
@@ -41,7 +41,7 @@ def drive_model(dynamics: PathDynamics, limits: list[Limit], rms: list[Limit]) -
     v = dynamics.split(tables)
     q = evaluate(dynamics.robot, v, g1 / tf, g2 / tf**2, g3 / tf**3)
     vals = [lim.value(q) / lim.bound for lim in limits]
-    sq = [lim.value(q) / lim.bound**2 for lim in rms]
+    sq = [lim.value(q) ** 2 / lim.bound**2 for lim in rms]
     return ca.Function(
         "drive_model",
         [tables, g1, g2, g3, tf],

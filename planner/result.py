@@ -3,15 +3,21 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from planner.dynamics import PathDynamics, evaluate
 from planner.kinematics import exact_configurations, tool_motions
+from planner.limits import ACTIVE_MARGIN, Limit
 from planner.paths import Path
 from planner.robot import Robot
 from planner.timing import Timing
+
+if TYPE_CHECKING:  # the results of later stages, which import this module
+    from planner.bound import BoundResult
+    from planner.simulate import SimulationResult
+    from planner.verify import VerifyReport
 
 
 @dataclass
@@ -20,14 +26,14 @@ class LimitResult:
 
     Attributes:
         name: ``kind[joint]``.
-        kind: Limit kind (velocity, voltage, current, current_rate, torque, acceleration,
-            jerk, rms_current).
+        kind: Limit kind (velocity, acceleration, jerk, torque, voltage, current,
+            current_rate, power, rms_current, tool_speed).
         joint: Joint name.
         bound: The limit (in ``unit``).
         unit: SI unit.
         peak: Largest |value| along the plan (RMS value for rms_current).
         margin: 1 − peak/bound (negative when violated).
-        active: True when the limit is reached (margin below 1e-3).
+        active: True when the limit is reached (margin below limits.ACTIVE_MARGIN).
         t: Time of the peak (s).
         gamma: γ at the peak.
     """
@@ -42,6 +48,21 @@ class LimitResult:
     active: bool
     t: float
     gamma: float
+
+    @classmethod
+    def of(cls, limit: Limit, peak: float, t: float = float("nan"),
+           gamma: float = float("nan")) -> LimitResult:
+        """The result of a limit whose largest |value| (RMS for an integral limit) is peak.
+
+        Args:
+            limit: The limit.
+            peak: The peak, in the limit's unit.
+            t: Time of the peak (s); NaN for an integral limit.
+            gamma: γ at the peak.
+        """
+        margin = 1.0 - peak / limit.bound
+        return cls(limit.name, limit.kind, limit.joint, limit.bound, limit.unit, peak, margin,
+                   margin < ACTIVE_MARGIN, t, gamma)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -72,8 +93,10 @@ class Trajectory:
         current: Armature current I (A).
         current_rate: dI/dt (A/s).
         voltage: Terminal voltage U (V).
+        power: Electrical power U I (W).
         ee: Tool position (m), (K, 3).
         ee_d, ee_dd, ee_ddd: Tool velocity (m/s), acceleration (m/s²), jerk (m/s³).
+        tool_speed: |ee_d| (m/s), (K,), from the tables (so also without kinematics).
         joint_names: Joint names in column order.
         has_drive: Per joint, whether it has a drive.
     """
@@ -92,10 +115,12 @@ class Trajectory:
     current: np.ndarray
     current_rate: np.ndarray
     voltage: np.ndarray
+    power: np.ndarray
     ee: np.ndarray
     ee_d: np.ndarray
     ee_dd: np.ndarray
     ee_ddd: np.ndarray
+    tool_speed: np.ndarray
     joint_names: list[str]
     has_drive: list[bool]
 
@@ -121,7 +146,10 @@ class Plan:
         history: Per refinement round: control points, samples, t_f, iterations, status.
         verification: The independent dense-grid verification (planner.verify), if run.
         lower_bound: A lower bound on the minimum time (s), if computed.
-        extras: Other results (simulation, timings) by name.
+        bound: The lower bound's full result (planner.bound), if computed.
+        bound_error: Why the lower bound is not available, if it failed.
+        simulation: The open-loop simulation's result (planner.simulate), if run.
+        simulation_error: Why the simulation is not available, if it failed.
         warnings: What went wrong on the way without costing the plan (e.g. a refinement
             round that failed, so a slower verified plan was kept).
     """
@@ -140,9 +168,12 @@ class Plan:
     samples: int
     limits: list[LimitResult] = field(default_factory=list)
     history: list[dict[str, Any]] = field(default_factory=list)
-    verification: Any = None
+    verification: VerifyReport | None = None
     lower_bound: float | None = None
-    extras: dict[str, Any] = field(default_factory=dict)
+    bound: BoundResult | None = None
+    bound_error: str | None = None
+    simulation: SimulationResult | None = None
+    simulation_error: str | None = None
     warnings: list[str] = field(default_factory=list)
 
     @property
@@ -160,10 +191,9 @@ class Plan:
         active the true minimum time may lie well above it: the gap still bounds how far the
         plan is from optimal, and may overstate it by that limit's share of t_f.
         """
-        bound = self.extras.get("bound")
-        if bound is None:
+        if self.bound is None:
             return []
-        dropped = set(bound.uncertified)
+        dropped = set(self.bound.uncertified)
         return [name for name in self.active_limits if name in dropped]
 
     @property
@@ -260,10 +290,12 @@ class Plan:
             current=per_joint("current"),
             current_rate=per_joint("current_rate"),
             voltage=per_joint("voltage"),
+            power=per_joint("power"),
             ee=ee,
             ee_d=ee_d,
             ee_dd=ee_dd,
             ee_ddd=ee_ddd,
+            tool_speed=np.asarray(out["tool_speed"]).ravel(),
             joint_names=self.robot.joint_names,
             has_drive=[j.drive is not None for j in self.robot.joints],
         )

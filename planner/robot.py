@@ -43,6 +43,7 @@ TOP_KEYS = [
     "joints",
     "locked_joints",
     "path",
+    "tool_speed_limit",
 ]
 JOINT_KEYS = ["velocity_limit", "acceleration_limit", "jerk_limit", "friction", "drive"]
 TASK_COMPONENTS = ["x", "y", "z"]
@@ -119,6 +120,7 @@ class Robot:
         config: The whole raw YAML mapping.
         config_dir: Folder of the YAML, for relative paths.
         package_dirs: Folders where ``package://`` URIs of meshes resolve.
+        tool_speed_limit: Bound on the tool frame's linear speed (m/s), or None.
     """
 
     name: str
@@ -136,6 +138,7 @@ class Robot:
     config: dict[str, Any] = field(default_factory=dict)
     config_dir: Path = Path(".")
     package_dirs: list[str] = field(default_factory=list)
+    tool_speed_limit: float | None = None
 
     @property
     def nq(self) -> int:
@@ -675,6 +678,7 @@ def load_robot(config_path: str | Path) -> Robot:
         config=cfg,
         config_dir=base_dir,
         package_dirs=package_dirs_for(urdf_path),
+        tool_speed_limit=number(cfg, "tool_speed_limit", "", "m/s"),
     )
     log.info("loaded %s: %d joints from %s", robot.name, robot.nq, urdf_path)
     return robot

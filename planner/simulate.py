@@ -51,6 +51,7 @@ from scipy.sparse import issparse
 
 from planner.errors import SolverError
 from planner.kinematics import motion_matrix
+from planner.result import Plan
 
 log = logging.getLogger(__name__)
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -485,15 +486,13 @@ class ArmModel:
         return out
 
 
-def _breaks(plan: Any) -> np.ndarray:
-    """Times (s) where the planned signals may lose smoothness: the timing's knots.
+def _breaks(plan: Plan) -> np.ndarray:
+    """Times (s) where the planned signals may lose smoothness: the timing's breakpoints.
 
     A degree-5 B-spline timing is C⁴ in t, so U (which holds γ⃛ through dT_c/dt) is only C¹
-    across its knots; between them every signal is smooth. Polynomial timings have no knots.
+    across its knots; between them every signal is smooth. Polynomial timings have none.
     """
-    knots = getattr(plan.timing, "knots", None)
-    inner = [] if knots is None else np.clip(np.asarray(knots, dtype=float), 0.0, 1.0)
-    return np.unique(np.concatenate([[0.0, 1.0], inner])) * plan.t_f
+    return np.unique(np.concatenate([[0.0, 1.0], plan.timing.breakpoints()])) * plan.t_f
 
 
 #: Caps on the planned signals' spline samples and on the compared output samples.
@@ -502,7 +501,7 @@ MAX_OUTPUT_SAMPLES = 20_001
 
 
 def _sample_times(
-    plan: Any, rate: float, min_samples: int, refine: int
+    plan: Plan, rate: float, min_samples: int, refine: int
 ) -> tuple[list[np.ndarray], Any, np.ndarray | None]:
     """Sample times of the planned signals, one array per interval between the timing's knots.
 
@@ -556,7 +555,7 @@ def _sample_times(
 
 
 def _plan_signals(
-    plan: Any, rate: float, min_samples: int, refine: int
+    plan: Plan, rate: float, min_samples: int, refine: int
 ) -> tuple[Any, Any, float, int]:
     """Piecewise-cubic splines in t of the planned voltage and torque.
 
@@ -598,7 +597,7 @@ def _plan_signals(
 
 
 def simulate(
-    plan: Any,
+    plan: Plan,
     rtol: float = 1e-8,
     atol: float = 1e-10,
     method: str = "Radau",

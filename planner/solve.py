@@ -23,6 +23,7 @@ from planner.dynamics import PathDynamics, build_path_dynamics
 from planner.errors import ConfigError, InfeasibleError, PlannerError, SolverError
 from planner.joint_paths import JointSpacePath
 from planner.kinematics import IKOptions, solve_joint_path
+from planner.limits import ACTIVE_MARGIN, Dropped, check_at_rest
 from planner.paths import Path, make_path
 from planner.problem import Problem, build_problem, quadrature_weights
 from planner.result import LimitResult, Plan
@@ -30,7 +31,6 @@ from planner.robot import Robot
 from planner.timing import BSplineTiming, PaperTiming, Timing
 
 log = logging.getLogger(__name__)
-METHODS = ["bspline", "paper"]
 Progress = Callable[[str, dict[str, Any]], None]
 #: IPOPT statuses that mean a (locally) optimal point was found.
 SUCCESS = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
@@ -110,22 +110,16 @@ class PlanOptions:
             ConfigError: On the first option out of range.
         """
         if self.method not in METHODS:
-            raise ConfigError(f"method '{self.method}' is unknown; valid: {', '.join(METHODS)}")
+            raise ConfigError(f"PlanOptions.method '{self.method}' is unknown; valid: "
+                              f"{', '.join(METHODS)}", options=("method",))
         defaults = vars(PlanOptions(ipopt={}))
-        flags = {
-            "nodes": " (--samples)",
-            "control_points": " (--control-points)",
-            "max_control_points": " (--max-control-points)",
-            "paper_samples": " (--paper-samples)",
-            "seed": " (--seed)",
-        }
 
-        def integer(name: str, low: int, what: str) -> None:
+        def integer(name: str, low: int, what: str, also: tuple[str, ...] = ()) -> None:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
                 raise ConfigError(
-                    f"PlanOptions.{name}{flags.get(name, '')} = {value!r}: {what} must be an "
-                    f"integer >= {low} (default {defaults[name]})"
+                    f"PlanOptions.{name} = {value!r}: {what} must be an integer >= {low} "
+                    f"(default {defaults[name]})", options=(name, *also),
                 )
 
         integer("nodes", 50, "the number of γ nodes")
@@ -139,7 +133,8 @@ class PlanOptions:
         integer(
             "max_control_points",
             self.control_points,
-            "the refinement's largest size (not below control_points)",
+            "the refinement's largest size (not below PlanOptions.control_points)",
+            also=("control_points",),
         )
         tol = self.feasibility_tolerance
         if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 0 < tol < 1:
@@ -150,46 +145,6 @@ class PlanOptions:
         if not isinstance(self.ipopt, dict):
             raise ConfigError(
                 f"PlanOptions.ipopt = {self.ipopt!r}: give a dict of IPOPT options (default {{}})"
-            )
-
-
-def check_feasible_at_rest(dyn: PathDynamics) -> None:
-    """Fail early if the motion cannot even start or stop.
-
-    At both ends the arm is at rest and must creep away from (or into) its pose: the drive
-    torque then tends to g(γ) + K_c sign(q') + μ f_n Jᵀp'/|p'| (friction at full strength once
-    the speed exceeds the smoothing velocity). If that exceeds a torque (current) or voltage
-    limit there, no timing can follow the path. Inside the path momentum may carry the arm
-    through, so only the ends are judged here; the optimiser handles the rest.
-
-    Raises:
-        InfeasibleError: With the joint, γ and the numbers.
-    """
-    robot, tab = dyn.robot, dyn.tables
-    ends = np.array([0, dyn.gamma.size - 1])
-    s = np.sqrt(np.maximum(tab["s"][0, ends], 1e-300))
-    for j, spec in enumerate(robot.joints):
-        creep = tab["g"][j, ends] + spec.friction.coulomb * np.sign(tab["dq"][j, ends])
-        if robot.contact.force > 0:
-            creep = creep + robot.contact.force * tab["jc"][j, ends] / s
-        need = np.abs(creep)
-        k = int(np.argmax(need))
-        gamma = dyn.gamma[ends[k]]
-        if spec.drive is not None:
-            volt = spec.drive.resistance * need[k] / spec.drive.torque_per_amp
-            if volt > spec.drive.voltage_limit:
-                raise InfeasibleError(
-                    f"path infeasible even at rest: joint '{spec.name}' needs {volt:.4g} V "
-                    f"(> {spec.drive.voltage_limit:g} V) against gravity and friction at "
-                    f"γ = {gamma:.6g}; raise the voltage limit or lighten the load"
-                )
-        what = "current limit (N K_m Ī)" if spec.drive is not None else "torque limit"
-        if need[k] > spec.torque_limit:
-            raise InfeasibleError(
-                f"path infeasible even at rest: joint '{spec.name}' needs {need[k]:.4g} N m "
-                f"(gravity + Coulomb + contact friction) at γ = {gamma:.6g}, above its "
-                f"{what} {spec.torque_limit:.4g} N m; raise the limit, reduce friction or move "
-                "the path"
             )
 
 
@@ -324,17 +279,11 @@ def _limit_results(
     out = []
     for i, L in enumerate(problem.limits):
         k = int(np.argmax(np.abs(lim[i])))
-        ratio = float(np.abs(lim[i, k]))
-        out.append(
-            LimitResult(L.name, L.kind, L.joint, L.bound, L.unit, ratio * L.bound, 1 - ratio,
-                        1 - ratio < 1e-3, float(tau[k] * t_f), float(gam[k]))
-        )
+        out.append(LimitResult.of(L, float(np.abs(lim[i, k])) * L.bound, float(tau[k] * t_f),
+                                  float(gam[k])))
     for i, L in enumerate(problem.rms):
         ratio = float(np.sqrt(max(rms[i], 0.0)))
-        out.append(
-            LimitResult(L.name, L.kind, L.joint, L.bound, L.unit, ratio * L.bound, 1 - ratio,
-                        1 - ratio < 1e-3, float("nan"), float("nan"))
-        )
+        out.append(LimitResult.of(L, ratio * L.bound))
     return out
 
 
@@ -420,28 +369,28 @@ def _solve(
     if status not in SUCCESS:
         g = np.array(sol["g"]).ravel()
         amount, name, k = problem.worst(g)
-        where = ""
+        where, located = "", {}
         if k >= 0:
             tau_k = problem.tau[k]
             gamma_k = float(np.ravel(timing.derivatives(x, np.array([tau_k]))[0])[0])
             where = f" at t = {tau_k * t_f:.4g} s (τ = {tau_k:.4g}, γ = {gamma_k:.6g})"
-        hint = ("another --seed, or more --paper-samples" if isinstance(timing, PaperTiming)
-                else "more --control-points or --max-control-points")
+            located = {"t": float(tau_k * t_f), "tau": float(tau_k), "gamma": gamma_k}
         raise SolverError(
             f"IPOPT did not converge ({status}) after {stats.get('iter_count')} iterations; "
-            f"worst constraint '{name}'{where} off by {amount:.3g}; try {hint}, or check that "
-            "the limits admit a motion",
+            f"worst constraint '{name}'{where} off by {amount:.3g}; try {timing.retry_hint}, "
+            "or check that the limits admit a motion",
             status=status,
             worst=name,
+            where=located,
+            hint=timing.retry_hint,
+            options=timing.retry_options,
         )
     return _Solved(x, t_f, status, int(stats.get("iter_count", 0)), problem.build_time_s,
                    solve_time, problem, np.array(sol["lam_g"]).ravel(),
                    np.array(sol["lam_x"]).ravel(), w)
 
 
-def initial_time(
-    dyn: PathDynamics, timing: BSplineTiming, x: np.ndarray, opts: PlanOptions
-) -> float:
+def initial_time(dyn: PathDynamics, timing: BSplineTiming, x: np.ndarray) -> float:
     """A final time at which the initial timing meets every limit with margin (s).
 
     Slowing a timing down scales velocities by 1/t_f, accelerations by 1/t_f², and so on;
@@ -553,10 +502,6 @@ def _check_and_fix(
 
 #: Share of the plan's time lost against the bound's profile whose spans are split per round.
 LOSS_SHARE = 0.5
-#: Pointwise limit kinds the bound's TOPP-RA profile does not model.
-UNSEEN_BY_PROFILE = {"jerk", "current_rate"}
-#: A limit counts as active on the dense grid within this (relative) of its bound.
-ACTIVE_BAND = 1e-3
 
 
 def refinement_knots(
@@ -567,7 +512,7 @@ def refinement_knots(
     One of two indicators chooses the spans. (1) Where the plan loses time against the lower
     bound's TOPP-RA profile: per span, t_f Δτ minus the profile's time over the same γ
     interval; the largest losses that make up LOSS_SHARE of the total are split. (2) When a
-    limit the profile does not model (UNSEEN_BY_PROFILE) is active, or there is no profile:
+    limit the profile does not model (one the bound drops) is active, or there is no profile:
     where the set of active limits changes on the dense grid (a switch of the time-optimal
     profile, where a smooth timing loses time in proportion to the local knot spacing).
 
@@ -582,8 +527,8 @@ def refinement_knots(
     """
     br = timing.breakpoints()
     tau, lim, _ = dense_check(solved.problem, solved.x, solved.t_f, check_factor)
-    act = np.abs(lim) > 1.0 - ACTIVE_BAND
-    unseen = np.array([L.kind in UNSEEN_BY_PROFILE for L in solved.problem.limits])
+    act = np.abs(lim) > 1.0 - ACTIVE_MARGIN
+    unseen = np.array([isinstance(L.relaxation(), Dropped) for L in solved.problem.limits])
     if profile is not None and not act[unseen].any():
         g = np.clip(np.ravel(timing.derivatives(solved.x, br)[0]), 0.0, timing.gamma_end)
         loss = solved.t_f * np.diff(br) - np.diff(np.interp(g, profile.gamma, profile.t))
@@ -593,9 +538,9 @@ def refinement_knots(
             return np.zeros(0)
         idx = np.sort(order[: int(np.searchsorted(cum, LOSS_SHARE * cum[-1])) + 1])
     else:
-        # The profile models second-order limits only; once a jerk or current-rate limit is
-        # active the switches move away from the profile's (and the loss against it points
-        # everywhere), but they show in the plan's own activity.
+        # The profile models second-order limits only; once a limit it drops (jerk, current
+        # rate, power) is active the switches move away from the profile's (and the loss
+        # against it points everywhere), but they show in the plan's own activity.
         # Each change goes to the span on its side with fewer active limits: the one where
         # the plan leaves a limit to ramp towards the next (the loss is there).
         k = np.flatnonzero(np.any(act[:, 1:] != act[:, :-1], axis=0))
@@ -629,7 +574,7 @@ def _refine(
     """
     timing = BSplineTiming(dyn.gamma_end, opts.control_points, opts.degree)
     x = timing.initial_guess()
-    t_f = initial_time(dyn, timing, x, opts)
+    t_f = initial_time(dyn, timing, x)
     solutions: list[_Solved] = []
     history: list[dict[str, Any]] = []
     totals = {"iterations": 0, "build": 0.0, "solve": 0.0}
@@ -747,6 +692,40 @@ def _plan_paper(dyn: PathDynamics, opts: PlanOptions, progress: Progress | None)
             "solve": solve_t + more["solve"]}
 
 
+def _plan_paper_method(
+    dyn: PathDynamics, opts: PlanOptions, progress: Progress | None, profile: Any | None,
+    warnings: list[str], accept: Callable[[dict], Plan | SolverError],
+) -> Plan:
+    """The paper's method, verified (it has a single candidate)."""
+    result = accept(_plan_paper(dyn, opts, progress))
+    if isinstance(result, SolverError):
+        raise result
+    return result
+
+
+@dataclass(frozen=True)
+class Method:
+    """How one timing family plans (a value of METHODS).
+
+    Attributes:
+        run: ``run(dynamics, options, progress, profile, warnings, accept) -> Plan``, where
+            ``profile`` is the lower bound (or None) and ``accept`` turns a checked solution
+            into a verified Plan (or the SolverError of its failure).
+        uses_profile: Whether it needs the bound's TOPP-RA profile, so that the bound is
+            computed even when it is not reported.
+    """
+
+    run: Callable[..., Plan]
+    uses_profile: bool
+
+
+#: The timing families by ``PlanOptions.method``.
+METHODS: dict[str, Method] = {
+    "bspline": Method(_plan_bspline, uses_profile=True),
+    "paper": Method(_plan_paper_method, uses_profile=False),
+}
+
+
 def prepare(
     robot: Robot, path: Path | JointSpacePath, opts: PlanOptions, progress: Progress | None = None
 ) -> PathDynamics:
@@ -804,12 +783,13 @@ def plan(
     opts.check()
     path = path or default_path(robot)
     dyn = dynamics or prepare(robot, path, opts, progress)
-    check_feasible_at_rest(dyn)
+    check_at_rest(dyn.tables, dyn.robot, dyn.gamma)
     warnings: list[str] = []
     # The bound comes first: its TOPP-RA profile tells the B-spline refinement where the
     # plan loses time. A failing bound never stops the plan (it is reported with it).
     bound, bound_error = None, None
-    if opts.lower_bound or opts.method == "bspline":
+    method = METHODS[opts.method]
+    if opts.lower_bound or method.uses_profile:
         from planner.bound import lower_bound
 
         try:
@@ -821,31 +801,25 @@ def plan(
             if progress:
                 progress("bound", {"t_f": bound.t_f})
     accept = functools.partial(_verified_plan, robot, path, dyn, opts, progress)
-    if opts.method == "bspline":
-        result = _plan_bspline(dyn, opts, progress, bound, warnings, accept)
-    else:
-        result = accept(_plan_paper(dyn, opts, progress))
-        if isinstance(result, SolverError):
-            raise result
+    result = method.run(dyn, opts, progress, bound, warnings, accept)
     result.warnings = warnings
     if opts.lower_bound:
         if bound is not None:
-            result.lower_bound = bound.t_f
-            result.extras["bound"] = bound
+            result.lower_bound, result.bound = bound.t_f, bound
         else:
-            result.extras["bound_error"] = bound_error
+            result.bound_error = bound_error
     if opts.simulate:
         from planner.simulate import simulate
 
         try:
-            result.extras["simulation"] = simulate(result)
+            result.simulation = simulate(result)
         except PlannerError as exc:
-            result.extras["simulation_error"] = str(exc)
+            result.simulation_error = str(exc)
             log.warning("simulation not available: %s", exc)
         else:
             if progress:
-                progress("simulate", {"max_joint_deviation":
-                                      result.extras["simulation"].max_joint_deviation})
+                progress("simulate",
+                         {"max_joint_deviation": result.simulation.max_joint_deviation})
     return result
 
 
@@ -887,4 +861,4 @@ def _verified_plan(
     return result
 
 
-__all__ = ["METHODS", "PlanOptions", "check_feasible_at_rest", "plan", "prepare"]
+__all__ = ["METHODS", "PlanOptions", "plan", "prepare"]

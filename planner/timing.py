@@ -14,7 +14,7 @@ Time derivatives follow from τ-derivatives: γ̇ = γ_τ/t_f, γ̈ = γ_ττ/t_
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import casadi as ca
 import numpy as np
@@ -58,6 +58,9 @@ class Timing:
     gamma_end: float = 0.0
     #: Whether the optimiser scales this family's unknowns (planner.problem.Scales).
     scaled: bool = True
+    #: What to change when IPOPT does not converge on this family, and the options it names.
+    retry_hint: ClassVar[str] = "check that the limits admit a motion"
+    retry_options: ClassVar[tuple[str, ...]] = ()
 
     def parameter_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bounds of x (unit of γ; ±inf where free)."""
@@ -110,6 +113,10 @@ class BSplineTiming(Timing):
     degree: int = 5
     knots: np.ndarray | None = field(default=None, repr=False)
     name: str = "bspline"
+    retry_hint: ClassVar[str] = (
+        "more PlanOptions.control_points or PlanOptions.max_control_points"
+    )
+    retry_options: ClassVar[tuple[str, ...]] = ("control_points", "max_control_points")
 
     def __post_init__(self) -> None:
         if self.degree < 5:
@@ -280,6 +287,8 @@ class PaperTiming(Timing):
     # The paper's method is reproduced as it was solved before scaling existed: its few
     # polynomial directions are well scaled in τ already.
     scaled: bool = False
+    retry_hint: ClassVar[str] = "another PlanOptions.seed, or more PlanOptions.paper_samples"
+    retry_options: ClassVar[tuple[str, ...]] = ("seed", "paper_samples")
 
     def __post_init__(self) -> None:
         if self.lowest_power < 4:
@@ -352,7 +361,8 @@ class PaperTiming(Timing):
         ends = np.vstack([self._poly_matrix(np.array([1.0]), r) for r in range(4)])
         G = ends @ C
         if np.linalg.cond(G) > 1e12:
-            raise ConfigError("paper timing: the random blend is singular; use another --seed")
+            raise ConfigError("paper timing: the random blend is singular; use another "
+                              "PlanOptions.seed", options=("seed",))
         return C @ np.linalg.solve(G, np.array([self.gamma_end, 0.0, 0.0, 0.0]))
 
     def initial_guess(self, seed: int = 0) -> np.ndarray:

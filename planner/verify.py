@@ -7,7 +7,8 @@ initial configuration, each Newton solve started from a Taylor prediction of the
 instant's solution), the torque by ``pin.rnea``, its rate by ``pin.computeRNEADerivatives``
 and ``pin.crba`` ((∂τ/∂q) q̇ + (∂τ/∂v) q̈ + M q⃛), friction and contact from their definitions
 with the contact Jacobian's time variation from Pinocchio's LOCAL_WORLD_ALIGNED convention
-(the tables use the WORLD one), and current and voltage from the drive equations.
+(the tables use the WORLD one), and every limited quantity from that direct motion through the
+limits' own definitions (planner.limits: the drive equations, the tool's speed).
 
 A smooth quantity can peak between two instants of any grid. So after the grid, every local
 maximum of |value|/bound that comes near its bound is bracketed by its neighbouring instants
@@ -31,7 +32,7 @@ import pinocchio as pin
 
 from planner.errors import KinematicsError
 from planner.kinematics import LWA, TaskMap, motion_matrix
-from planner.limits import KINDS, Limit, all_limits
+from planner.limits import Limit, Motion, all_limits
 from planner.paths import PathSample
 from planner.result import LimitResult, Plan
 
@@ -181,10 +182,10 @@ class DirectModel:
 
         Returns:
             Arrays (K, nq): q, qd, qdd, qddd, torque, torque_rate, current, current_rate,
-            voltage (the last three NaN where a joint has no drive) and the joint path's
+            voltage, power (the last four NaN where a joint has no drive) and the joint path's
             γ-derivatives d1, d2, d3; (K,): gamma, gamma_d, tool_error (m), orientation_error
-            (rad, 0 for position tasks); (K, 3): tool_v (m/s), tool_a (m/s²), tool_j (m/s³);
-            and the path sample.
+            (rad, 0 for position tasks), tool_speed (m/s); (K, 3): tool_v (m/s), tool_a
+            (m/s²), tool_j (m/s³); and the path sample.
 
         Raises:
             KinematicsError: If Newton does not reach the path at an instant.
@@ -208,22 +209,19 @@ class DirectModel:
         tau += tau_c
         tau_d += tau_dc
         out["torque"], out["torque_rate"] = tau, tau_d
-        for key in ("current", "current_rate", "voltage"):
+        for key in ("current", "current_rate", "voltage", "power"):
             out[key] = np.full((K, nq), np.nan)
         for j, spec in enumerate(robot.joints):
             dr = spec.drive
             if dr is None:
                 continue
-            current = tau[:, j] / (dr.gear_ratio * dr.torque_constant)
-            rate = tau_d[:, j] / (dr.gear_ratio * dr.torque_constant)
-            out["current"][:, j] = current
-            out["current_rate"][:, j] = rate
-            out["voltage"][:, j] = (
-                dr.inductance * rate + dr.resistance * current
-                + dr.back_emf_constant * dr.gear_ratio * qd[:, j]
-            )
+            out["current"][:, j] = dr.current(tau[:, j])
+            out["current_rate"][:, j] = dr.current_rate(tau_d[:, j])
+            out["voltage"][:, j] = dr.voltage(qd[:, j], tau[:, j], tau_d[:, j])
+            out["power"][:, j] = out["voltage"][:, j] * out["current"][:, j]
         out["gamma"], out["gamma_d"] = g, gd
         out["tool_v"] = sample.dp * gd_
+        out["tool_speed"] = np.linalg.norm(out["tool_v"], axis=1)
         out["tool_a"] = sample.ddp * gd_**2 + sample.dp * gdd_
         out["tool_j"] = sample.dddp * gd_**3 + 3 * sample.ddp * (gd * gdd)[:, None] \
             + sample.dp * gddd_
@@ -288,8 +286,8 @@ class DirectModel:
             if err > IK_ACCEPT:
                 raise KinematicsError(
                     f"verification: inverse kinematics misses the path by {err:.3g} m (or rad) "
-                    f"at t = {t[k]:.6g} s, γ = {gk:.6g}; increase --samples "
-                    "(PlanOptions.nodes)"
+                    f"at t = {t[k]:.6g} s, γ = {gk:.6g}; increase PlanOptions.nodes",
+                    where={"t": float(t[k]), "gamma": float(gk)}, options=("nodes",),
                 )
             a1, a2, a3, _, _ = tm.derivatives(qk, Jx, r1[k], r2[k], r3[k])
             if anchors is None:
@@ -411,8 +409,16 @@ def direct_quantities(plan: Plan, t: np.ndarray, start: Anchor | None = None
     return DirectModel(plan).evaluate(t, start)
 
 
-def _key(lim: Limit) -> str:
-    return KINDS[lim.kind][1]
+def motion(d: dict[str, np.ndarray]) -> Motion:
+    """The limits' Motion (rows per joint) from direct quantities (rows per instant)."""
+    rows: Motion = {k: d[k].T for k in ("qd", "qdd", "qddd", "torque", "torque_rate")}
+    rows["tool_speed"] = d["tool_speed"][None, :]
+    return rows
+
+
+def _magnitude(lim: Limit, d: dict[str, np.ndarray]) -> np.ndarray:
+    """|value| of a limit at every instant of direct quantities d."""
+    return np.abs(np.asarray(lim.value(motion(d)), dtype=float)).ravel()
 
 
 def _grid_peak_candidates(ratio: np.ndarray, within: float) -> np.ndarray:
@@ -475,25 +481,25 @@ def _locate_peaks(direct: DirectModel, t: np.ndarray, d: dict[str, np.ndarray],
         One located peak per candidate (its value never below the grid's at k).
     """
     cands: list[tuple[Limit, int]] = []
-    for lim in limits:
-        ratio = np.abs(d[_key(lim)][:, lim.index]) / lim.bound
-        cands += [(lim, int(k)) for k in _grid_peak_candidates(ratio, within)]
+    grid = [_magnitude(lim, d) for lim in limits]
+    for lim, mag in zip(limits, grid, strict=True):
+        cands += [(lim, int(k)) for k in _grid_peak_candidates(mag / lim.bound, within)]
     if not cands:
         return []
     n = t.size
     ks = np.array([k for _, k in cands])
-    keys = [_key(lim) for lim, _ in cands]
-    cols = [lim.index for lim, _ in cands]
     starts = [anchor(d, k) for k in ks]
-    peaks = [_Peak(lim, float(abs(d[_key(lim)][k, lim.index])), float(t[k]),
-                   float(d["gamma"][k])) for lim, k in cands]
+    row = {lim: i for i, lim in enumerate(limits)}
+    peaks = [_Peak(lim, float(grid[row[lim]][k]), float(t[k]), float(d["gamma"][k]))
+             for lim, k in cands]
 
     def values(sel: np.ndarray, x: np.ndarray) -> np.ndarray:
         """|value| of the selected candidates at their instants x; updates their best."""
         r = direct.evaluate(x, anchors=[starts[i] for i in sel])
+        mags = {lim: _magnitude(lim, r) for lim in {cands[i][0] for i in sel}}
         out = np.empty(sel.size)
         for m, i in enumerate(sel):
-            out[m] = abs(r[keys[i]][m, cols[i]])
+            out[m] = mags[cands[i][0]][m]
             if out[m] > peaks[i].value:
                 peaks[i].value, peaks[i].t = float(out[m]), float(x[m])
                 peaks[i].gamma = float(r["gamma"][m])
@@ -538,24 +544,20 @@ def _limit_peaks(direct: DirectModel, t: np.ndarray, d: dict[str, np.ndarray],
     """
     plan = direct.plan
     limits = all_limits(plan.robot)
-    pointwise = [lim for lim in limits if lim.kind != "rms_current"]
+    pointwise = [lim for lim in limits if not lim.integral]
     located = [] if within is None else _locate_peaks(direct, t, d, pointwise, within)
     out = []
     for lim in limits:
-        if lim.kind == "rms_current":
-            i2 = d["current"][:, lim.index] ** 2
-            peak = float(np.sqrt(np.trapezoid(i2, t) / plan.t_f))
-            t_peak = g_peak = float("nan")
-        else:
-            vals = np.abs(d[_key(lim)][:, lim.index])
-            k = int(np.argmax(vals))
-            peak, t_peak, g_peak = float(vals[k]), float(t[k]), float(d["gamma"][k])
-            for p in located:
-                if p.limit == lim and p.value > peak:
-                    peak, t_peak, g_peak = p.value, p.t, p.gamma
-        margin = 1.0 - peak / lim.bound
-        out.append(LimitResult(lim.name, lim.kind, lim.joint, lim.bound, lim.unit, peak, margin,
-                               margin < 1e-3, t_peak, g_peak))
+        vals = _magnitude(lim, d)
+        if lim.integral:
+            out.append(LimitResult.of(lim, float(np.sqrt(np.trapezoid(vals**2, t) / plan.t_f))))
+            continue
+        k = int(np.argmax(vals))
+        peak, t_peak, g_peak = float(vals[k]), float(t[k]), float(d["gamma"][k])
+        for p in located:
+            if p.limit == lim and p.value > peak:
+                peak, t_peak, g_peak = p.value, p.t, p.gamma
+        out.append(LimitResult.of(lim, peak, t_peak, g_peak))
     if located:
         log.debug("verification: located %d peaks between the grid instants", len(located))
     return out, len(located)

@@ -188,21 +188,6 @@ class Scene:
     trace: np.ndarray
 
 
-def package_dirs(plan: Plan) -> list[str]:
-    """Folders where the URDF's ``package://NAME/...`` mesh URIs may resolve.
-
-    The robot's own list, then every folder above the URDF: a URI names a folder NAME that
-    holds the file, and such a folder usually encloses the URDF (example-robot-data writes
-    ``package://example-robot-data/robots/...``, resolved in the folder above it).
-    """
-    robot = plan.robot
-    dirs = list(robot.package_dirs)
-    for parent in Path(robot.urdf_path).resolve().parents:
-        if str(parent) not in dirs:
-            dirs.append(str(parent))
-    return dirs
-
-
 def _visual_model(plan: Plan) -> pin.GeometryModel:
     """The robot's visual geometry, attached to the (possibly reduced) planning model."""
     robot = plan.robot
@@ -212,7 +197,7 @@ def _visual_model(plan: Plan) -> pin.GeometryModel:
                 robot.model,
                 str(robot.urdf_path),
                 pin.GeometryType.VISUAL,
-                package_dirs=package_dirs(plan),
+                package_dirs=robot.package_dirs,
             )
     except (RuntimeError, ValueError, OSError) as exc:
         raise ModelError(

@@ -708,7 +708,7 @@ def _arm_result_row(a: ArmResult) -> list[str]:
     p = ok_plan(a.plans)
     if p is None:
         return [a.name, failed(a.plans), *["–"] * 7]
-    bound = p.extras.get("bound")
+    bound = p.bound
     return [a.name, str(n_ctrl(p)), str(p.iterations), f"{p.t_f:.6g}", fmt(p.lower_bound, 6),
             pct(p.gap), bound.source if bound is not None else "none",
             ", ".join(p.uncertified_active) or "none", str(len(p.warnings))]
@@ -761,7 +761,7 @@ def arms_section(res: Results) -> list[str]:
               [_arm_time_row(a) for a in arms]),
         "What the plans found (last successful run): final control points, IPOPT iterations "
         "over all solves (`plan.iterations`), t_f, the lower bound (`plan.lower_bound`), "
-        "`plan.gap` = t_f / bound − 1, what gives the bound (`plan.extras['bound'].source`), "
+        "`plan.gap` = t_f / bound − 1, what gives the bound (`plan.bound.source`), "
         "the active limits the bound does not model (`plan.uncertified_active`) and the "
         "number of `plan.warnings`.",
         table(["robot", "final CP", "iterations", "t_f s", "bound s", "gap", "bound source",

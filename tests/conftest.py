@@ -125,6 +125,25 @@ def ik_noise_tolerance(jp: JointPath) -> float:
     return 10 * FD6_ABS_SUM * delta / h
 
 
+#: Keys every report.json holds (planner.export.report_dict).
+REPORT_KEYS = [
+    "t_f",
+    "method",
+    "status",
+    "iterations",
+    "build_time_s",
+    "solve_time_s",
+    "limits",
+    "verification",
+    "lower_bound",
+    "gap",
+    "path",
+    "history",
+    "model",
+    "csv_units",
+]
+
+
 # --- plans made by hand ---------------------------------------------------------------------
 
 

@@ -286,7 +286,7 @@ def test_plan_reports_a_lower_bound_and_gap(arm_plan: Plan) -> None:
     lb, gap = arm_plan.lower_bound, arm_plan.gap
     assert lb is not None and gap is not None
     assert 0 < lb <= arm_plan.t_f
-    bound = arm_plan.extras["bound"]
+    bound = arm_plan.bound
     assert lb >= bound.velocity_only_t_f * (1 - 1e-3)  # speed limits alone bound it from below
     # With at most 20 control points the plan is 11–17 % above the bound; 35 % is a regression.
     assert gap < 0.35

@@ -146,7 +146,8 @@ def test_bound_result_describes_the_relaxation(scara_bound: BoundResult) -> None
     assert b.sd[0] == 0 and b.sd[-1] == 0 and np.all(b.sd >= 0)
     assert b.t[-1] == pytest.approx(b.t_f)
     assert np.all(np.diff(b.t) > 0)
-    for kind in ("velocity", "torque", "voltage"):
+    # Both joints have drives: their torque-like rows are the current limits (N K_m Ī).
+    for kind in ("velocity", "current", "voltage"):
         for joint in ("shoulder", "elbow"):
             assert f"{kind}[{joint}]" in b.constraints
     assert any(d.startswith("rms_current[shoulder]") for d in b.dropped)

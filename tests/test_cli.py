@@ -13,7 +13,7 @@ from typing import Any
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
-from conftest import DATA, ROOT, SCARA_URDF, SCARA_YAML, scara_config, write_config
+from conftest import DATA, REPORT_KEYS, ROOT, SCARA_URDF, SCARA_YAML, scara_config, write_config
 
 from planner import plots
 from planner.cli import main
@@ -31,22 +31,6 @@ QUICK = [
     "200",
 ]
 RATE = 200.0
-REPORT_KEYS = [
-    "t_f",
-    "method",
-    "status",
-    "iterations",
-    "build_time_s",
-    "solve_time_s",
-    "limits",
-    "verification",
-    "lower_bound",
-    "gap",
-    "path",
-    "history",
-    "model",
-    "csv_units",
-]
 
 
 def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
@@ -119,7 +103,8 @@ def test_quick_run_csv(quick_run: tuple[int, str, Path]) -> None:
     for j in ("shoulder", "elbow"):  # the URDF's joint names; both have drives in the YAML
         expected += [
             f"{c}_{j}"
-            for c in ("q", "qd", "qdd", "qddd", "tau", "tau_d", "current", "current_d", "voltage")
+            for c in ("q", "qd", "qdd", "qddd", "tau", "tau_d", "current", "current_d", "voltage",
+                      "power")
         ]
     assert header == [*expected, "ee_x", "ee_y", "ee_z"]
     t = data[:, 0]

@@ -11,7 +11,7 @@ import conftest
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
-from conftest import SCARA_YAML, scara_config, write_config
+from conftest import REPORT_KEYS, SCARA_YAML, scara_config, write_config
 
 from planner import export, plots
 from planner.dynamics import build_path_dynamics
@@ -25,7 +25,7 @@ T_F = 14.4296  # s, the paper's minimum time (any value works for a hand-made pl
 RATE = 200.0  # Hz
 JOINTS = ["shoulder", "elbow"]
 PER_JOINT = ["q", "qd", "qdd", "qddd", "tau", "tau_d"]
-DRIVE = ["current", "current_d", "voltage"]
+DRIVE = ["current", "current_d", "voltage", "power"]
 HEAD = ["t", "gamma", "gamma_d", "gamma_dd", "gamma_ddd"]
 EE = ["ee_x", "ee_y", "ee_z"]
 
@@ -115,22 +115,7 @@ def test_csv_values_are_si(plan: Plan, written: Path) -> None:
 
 def test_report_contents(plan: Plan, written: Path) -> None:
     rep = strict_json(written / "report.json")
-    for key in (
-        "t_f",
-        "method",
-        "status",
-        "iterations",
-        "build_time_s",
-        "solve_time_s",
-        "limits",
-        "verification",
-        "lower_bound",
-        "gap",
-        "path",
-        "history",
-        "model",
-        "csv_units",
-    ):
+    for key in REPORT_KEYS:
         assert key in rep, key
     assert rep["t_f"] == T_F
     assert rep["method"] == "bspline"

@@ -344,7 +344,8 @@ def test_summary_never_wraps_a_unit_onto_its_own_line() -> None:
     robot = load_robot(ROOT / "robots" / "scara.yaml")
     plan = SimpleNamespace(
         robot=robot, path=default_path(robot), t_f=1.0, method="bspline", status="ok",
-        iterations=1, limits=limits, verification=None, lower_bound=None, extras={},
+        iterations=1, limits=limits, verification=None, lower_bound=None, bound_error=None,
+        simulation_error=None, simulation=None,
         warnings=[], build_time_s=0.0, solve_time_s=0.0, uncertified_active=[])
     text = summary(plan, [Path("out/x.csv")], 1000.0, 10, {"plan": 1, "outputs": 1, "total": 2})
     active = [line for line in text.splitlines()[4:] if line.startswith(("active", " " * 14))]

@@ -85,10 +85,10 @@ def script_error(argv: list[Any], *words: str) -> str:
 
 
 @contextlib.contextmanager
-def raises(exc: type[PlannerError], *words: str) -> Iterator[None]:
+def raises(exc: type[PlannerError], *words: str) -> Iterator[pytest.ExceptionInfo]:
     """Expect one of the package's errors whose message holds every word."""
     with pytest.raises(exc) as info:
-        yield
+        yield info
     assert isinstance(info.value, PlannerError)
     for word in words:
         assert word in str(info.value), f"{word!r} not in {str(info.value)!r}"
@@ -218,7 +218,7 @@ def test_invalid_ipopt_value() -> None:
         ({"degree": 4}, ["degree", "= 4", ">= 5", "default 5"]),
         ({"paper_samples": 5}, ["paper_samples", "= 5", ">= 10", "default 5000"]),
         ({"seed": -3}, ["seed", "= -3", ">= 0", "default 0"]),
-        ({"nodes": 10}, ["nodes", "--samples", ">= 50", "default 2001"]),
+        ({"nodes": 10}, ["nodes", ">= 50", "default 2001"]),
         ({"nodes": 100.5}, ["nodes", "integer"]),
         ({"control_points": 3}, ["control_points", ">= 9", "default 12"]),
     ],
@@ -226,6 +226,13 @@ def test_invalid_ipopt_value() -> None:
 def test_plan_options_out_of_range(changes: dict[str, Any], words: list[str]) -> None:
     with raises(ConfigError, "PlanOptions.", *words):
         PlanOptions(**changes).check()
+
+
+def test_out_of_range_option_names_its_flag_on_the_command_line(tmp_path: Path, capsys) -> None:
+    # The library names PlanOptions.nodes; the command line its own flag for it.
+    line = cli_error([DATA / "slider.yaml", "--samples", "10", "--out", tmp_path / "out"], capsys,
+                     "--samples = 10", ">= 50")
+    assert "PlanOptions" not in line
 
 
 def test_default_plan_options_pass() -> None:
@@ -315,8 +322,10 @@ def test_locked_joint_listed_under_joints(tmp_path: Path) -> None:
 
 def test_ik_grid_hint_names_the_option() -> None:
     robot = load_robot(DATA / "slider.yaml")
-    with raises(KinematicsError, "--samples (PlanOptions.nodes"):
+    with raises(KinematicsError, "raise PlanOptions.nodes") as err:
         solve_joint_path(robot, make_path(LINE), IKOptions(nodes=2))
+    assert err.value.options == ("nodes",)
+    assert "raise --samples" in cli.with_flags(err.value)
 
 
 @pytest.mark.parametrize("count", [1, 2, 3])

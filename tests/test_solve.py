@@ -267,8 +267,13 @@ def test_infeasible_at_rest_names_joint_and_gamma(tmp_path):
     cfg = scara_config()
     cfg["joints"]["shoulder"]["friction"]["coulomb"] = 60.0  # above N K_m Ī = 47.8 N m
     robot = load_robot(write_config(tmp_path, cfg))
-    with pytest.raises(InfeasibleError, match=r"shoulder.*at γ = "):
+    with pytest.raises(InfeasibleError, match=r"at γ = .* joint 'shoulder'.*current limit") as err:
         plan(robot, options=PlanOptions(nodes=201, **QUICK))
+    # Departing from rest against 60 N m of Coulomb friction (plus the pen's contact) takes
+    # more than the 4 A (47.8 N m) the drive gives; where, as data.
+    assert err.value.where["joint"] == "shoulder"
+    assert err.value.where["limit"] == "current[shoulder]"
+    assert err.value.where["gamma"] in (0.0, pytest.approx(robot.path_config["gamma_end"]))
 
 
 def test_solver_failure_raises_with_status_and_worst(scara, scara_path, scara_dyn):
@@ -279,7 +284,13 @@ def test_solver_failure_raises_with_status_and_worst(scara, scara_path, scara_dy
     assert err.value.worst
     # Where (time, τ, γ) and a hint.
     assert re.search(r"at t = [-\d.e+]+ s \(τ = [-\d.e+]+, γ = [-\d.e+]+\)", str(err.value))
-    assert "try more --control-points" in str(err.value)
+    assert "try more PlanOptions.control_points" in str(err.value)
+    assert err.value.options == ("control_points", "max_control_points")
+    assert set(err.value.where) == {"t", "tau", "gamma"}
+    # The command line names its own flags instead.
+    from planner.cli import with_flags
+
+    assert "try more --control-points or --max-control-points" in with_flags(err.value)
 
 
 def test_unknown_method_lists_valid():
@@ -300,7 +311,7 @@ def test_a_failing_bound_is_reported_with_the_verified_plan(scara, scara_path, s
     result = plan(scara, scara_path, opts, dynamics=scara_dyn)
     assert result.verification.ok
     assert result.lower_bound is None
-    assert "toppra failed (test)" in result.extras["bound_error"]
+    assert "toppra failed (test)" in result.bound_error
 
 
 def test_a_failing_refinement_round_keeps_the_verified_plans_before_it(
