@@ -15,13 +15,15 @@ from planner.errors import (
 )
 from planner.result import Plan
 from planner.robot import Robot, load_robot
-from planner.solve import PlanOptions, plan
+from planner.solve import BSplineOptions, PaperOptions, PlanOptions, plan
 
 __all__ = [
+    "BSplineOptions",
     "ConfigError",
     "InfeasibleError",
     "KinematicsError",
     "ModelError",
+    "PaperOptions",
     "PathError",
     "Plan",
     "PlanOptions",

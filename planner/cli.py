@@ -147,21 +147,23 @@ def build_parser() -> Parser:
         "--control-points",
         type=_positive(int),
         metavar="N",
-        help=f"control points of the initial B-spline timing (default {DEFAULTS.control_points})",
+        help="control points of the initial B-spline timing "
+        f"(default {DEFAULTS.bspline.control_points})",
     )
     p.add_argument(
         "--max-control-points",
         type=_positive(int),
         metavar="N",
         help="stop refining the B-spline before it exceeds N control points: faster, at "
-        f"the cost of a longer t_f than the converged one (default {DEFAULTS.max_control_points})",
+        "the cost of a longer t_f than the converged one "
+        f"(default {DEFAULTS.bspline.max_control_points})",
     )
     p.add_argument(
         "--paper-samples",
         type=_positive(int),
         metavar="M",
         help="paper method: m, the number of constraint intervals t_k = k t_f/m (Eq. 30; "
-        f"default {DEFAULTS.paper_samples}, the paper's)",
+        f"default {DEFAULTS.paper.samples}, the paper's)",
     )
     p.add_argument(
         "--rate",
@@ -210,7 +212,7 @@ def build_parser() -> Parser:
         type=_positive(int, allow_zero=True),
         metavar="N",
         help="seed (an integer >= 0) of the random initial coefficients (paper method; "
-        f"default {DEFAULTS.seed})",
+        f"default {DEFAULTS.paper.seed})",
     )
     return p
 
@@ -323,18 +325,17 @@ def _fmt(value: Any) -> str:
 
 def plan_options(args: argparse.Namespace) -> Any:
     """The planner's options from the arguments (only those given override its defaults)."""
-    kwargs: dict[str, Any] = {"method": args.method}
+    options = PlanOptions(method=args.method)
     if args.samples is not None:
-        kwargs["nodes"] = args.samples
+        options.nodes = args.samples
     if args.control_points is not None:
-        kwargs["control_points"] = args.control_points
+        options.bspline.control_points = args.control_points
     if args.max_control_points is not None:
-        kwargs["max_control_points"] = args.max_control_points
+        options.bspline.max_control_points = args.max_control_points
     if args.paper_samples is not None:
-        kwargs["paper_samples"] = args.paper_samples
+        options.paper.samples = args.paper_samples
     if args.seed is not None:
-        kwargs["seed"] = args.seed
-    options = PlanOptions(**kwargs)
+        options.paper.seed = args.seed
     options.check()  # before the output folder is made
     return options
 
@@ -608,10 +609,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 OPTION_FLAGS = {
     "method": "--method",
     "nodes": "--samples",
-    "control_points": "--control-points",
-    "max_control_points": "--max-control-points",
-    "paper_samples": "--paper-samples",
-    "seed": "--seed",
+    "bspline.control_points": "--control-points",
+    "bspline.max_control_points": "--max-control-points",
+    "paper.samples": "--paper-samples",
+    "paper.seed": "--seed",
 }
 
 

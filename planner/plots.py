@@ -93,8 +93,12 @@ def _bounds(plan: Plan) -> dict[tuple[str, str], float]:
             for lim in all_limits(plan.robot)}
 
 
-def _limit_lines(ax: Axes, values: np.ndarray, bound: float | None, unit: str) -> str:
-    """Draw ±bound dashed unless far off scale; return a note of the peak and the limit."""
+def _limit_lines(ax: Axes, values: np.ndarray, bound: float | None, unit: str,
+                 signs: tuple[int, ...] = (1, -1)) -> str:
+    """Draw ±bound dashed unless far off scale; return a note of the peak and the limit.
+
+    ``signs`` (1,) draws +bound only, for a limit on a magnitude (the tool speed).
+    """
     peak = float(np.nanmax(np.abs(values))) if np.isfinite(values).any() else 0.0
     text = f"peak {peak:.4g} {unit}"
     if bound is None:
@@ -103,7 +107,7 @@ def _limit_lines(ax: Axes, values: np.ndarray, bound: float | None, unit: str) -
     if 1.0 - peak / bound < ACTIVE_MARGIN:
         text += " (active)"
     if _on_scale(bound, peak):
-        for sign in (1, -1):
+        for sign in signs:
             ax.axhline(sign * bound, color="k", ls="--", lw=1.0)
     else:
         text += " (off scale)"
@@ -283,7 +287,7 @@ def cartesian_figure(plan: Plan, traj: Trajectory, path: Path) -> Path:
         title = f"tool {name}" + (f" ({', '.join(still)} ≡ 0)" if still else "")
         ax.legend(loc="upper left", fontsize=8, ncol=4)
         bound = speed_limit if r == 0 else None  # the tool speed limit bounds the norm
-        _note(ax, _limit_lines(ax, np.linalg.norm(v, axis=1), bound, unit), title)
+        _note(ax, _limit_lines(ax, np.linalg.norm(v, axis=1), bound, unit, (1,)), title)
     fig.suptitle(f"Cartesian motion of '{plan.robot.tool_frame}', t_f = {plan.t_f:.4f} s")
     _finish(axes)
     return _save(fig, path)

@@ -56,52 +56,102 @@ ROUND_TIME_FACTOR = 3.0
 ROUND_TIME_MIN_S = 10.0
 
 
+def _check_integer(owner: Any, prefix: str, name: str, low: int, what: str,
+                   also: tuple[str, ...] = ()) -> None:
+    """Raise ConfigError unless ``owner.name`` is an integer >= low (message: value, default)."""
+    value = getattr(owner, name)
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        default = getattr(type(owner)(), name)
+        raise ConfigError(
+            f"PlanOptions.{prefix}{name} = {value!r}: {what} must be an integer >= {low} "
+            f"(default {default})", options=(f"{prefix}{name}", *also),
+        )
+
+
 @dataclass
-class PlanOptions:
-    """Options of :func:`plan`.
+class BSplineOptions:
+    """Options of the refined B-spline method (``PlanOptions.bspline``).
 
     Attributes:
-        method: ``bspline`` (default) or ``paper``.
-        nodes: γ nodes of the joint path and dynamics tables.
         control_points: Initial B-spline control points.
         max_control_points: Refinement stops before exceeding this.
         degree: B-spline degree (>= 5).
         samples_per_span: Constraint samples per B-spline knot span (the dense check adds
             samples where the limits peak between them).
         refine_tolerance: Refinement stops when t_f improves by less than this (relative).
+    """
+
+    control_points: int = 12
+    max_control_points: int = 120
+    degree: int = 5
+    samples_per_span: int = 4
+    refine_tolerance: float = 1e-3
+
+    def check(self) -> None:
+        """Raise ConfigError on the first option out of range."""
+        _check_integer(self, "bspline.", "control_points", 9, "the initial B-spline control points")
+        _check_integer(self, "bspline.", "degree", 5,
+                       "the B-spline degree (5 keeps the jerk continuous)")
+        _check_integer(self, "bspline.", "samples_per_span", 2,
+                       "the constraint samples per knot span")
+        _check_integer(self, "bspline.", "max_control_points", self.control_points,
+                       "the refinement's largest size (not below "
+                       "PlanOptions.bspline.control_points)", also=("bspline.control_points",))
+
+
+@dataclass
+class PaperOptions:
+    """Options of the paper's method (``PlanOptions.paper``).
+
+    Attributes:
+        samples: m, the paper's number of sampling intervals (Eq. 30).
+        powers: Lowest and highest power of τ in each of the paper's polynomials.
+        t_f: The paper's initial t_f (s).
+        seed: Seed of the normal initial coefficients.
+    """
+
+    samples: int = 5000
+    powers: tuple[int, int] = (5, 10)
+    t_f: float = 17.0
+    seed: int = 0
+
+    def check(self) -> None:
+        """Raise ConfigError on the first option out of range."""
+        _check_integer(self, "paper.", "samples", 10, "the paper's number m of sampling intervals")
+        _check_integer(self, "paper.", "seed", 0, "the random seed")
+
+
+@dataclass
+class PlanOptions:
+    """Options of :func:`plan`: the pipeline's, then each timing method's own.
+
+    Attributes:
+        method: ``bspline`` (default) or ``paper`` (a key of METHODS).
+        nodes: γ nodes of the joint path and dynamics tables.
         check_factor: The dense check uses this many times more samples than the problem.
         feasibility_tolerance: Largest relative limit excess accepted on the dense grid.
         max_check_rounds: Rounds of adding samples where the dense check fails.
-        paper_samples: m, the paper's number of sampling intervals (Eq. 30).
-        paper_powers: Lowest and highest power of τ in each of the paper's polynomials.
-        paper_t_f: The paper's initial t_f (s).
-        seed: Seed of the paper method's normal initial coefficients.
         ipopt: Extra IPOPT options.
         verify: Run the independent verification (planner.verify).
         lower_bound: Report the lower bound (planner.bound) with the plan. The B-spline
             method computes it in any case: its TOPP-RA profile guides the refinement.
         simulate: Simulate the arm and motors driven open-loop by the planned voltages
             (planner.simulate) and report how far the motion strays from the plan.
+        bspline: The B-spline method's options.
+        paper: The paper method's options.
     """
 
     method: str = "bspline"
     nodes: int = 2001
-    control_points: int = 12
-    max_control_points: int = 120
-    degree: int = 5
-    samples_per_span: int = 4
-    refine_tolerance: float = 1e-3
     check_factor: int = 10
     feasibility_tolerance: float = 1e-6
     max_check_rounds: int = 10
-    paper_samples: int = 5000
-    paper_powers: tuple[int, int] = (5, 10)
-    paper_t_f: float = 17.0
-    seed: int = 0
     ipopt: dict[str, Any] = field(default_factory=dict)
     verify: bool = True
     lower_bound: bool = True
     simulate: bool = True
+    bspline: BSplineOptions = field(default_factory=BSplineOptions)
+    paper: PaperOptions = field(default_factory=PaperOptions)
 
     def check(self) -> None:
         """Reject inconsistent options with a clear message (the value, valid range, default).
@@ -112,35 +162,20 @@ class PlanOptions:
         if self.method not in METHODS:
             raise ConfigError(f"PlanOptions.method '{self.method}' is unknown; valid: "
                               f"{', '.join(METHODS)}", options=("method",))
-        defaults = vars(PlanOptions(ipopt={}))
-
-        def integer(name: str, low: int, what: str, also: tuple[str, ...] = ()) -> None:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-                raise ConfigError(
-                    f"PlanOptions.{name} = {value!r}: {what} must be an integer >= {low} "
-                    f"(default {defaults[name]})", options=(name, *also),
-                )
-
-        integer("nodes", 50, "the number of γ nodes")
-        integer("control_points", 9, "the initial B-spline control points")
-        integer("degree", 5, "the B-spline degree (5 keeps the jerk continuous)")
-        integer("samples_per_span", 2, "the constraint samples per knot span")
-        integer("check_factor", 2, "the dense check's refinement factor")
-        integer("max_check_rounds", 0, "the dense check's rounds")
-        integer("paper_samples", 10, "the paper's number m of sampling intervals")
-        integer("seed", 0, "the random seed")
-        integer(
-            "max_control_points",
-            self.control_points,
-            "the refinement's largest size (not below PlanOptions.control_points)",
-            also=("control_points",),
-        )
+        _check_integer(self, "", "nodes", 50, "the number of γ nodes")
+        _check_integer(self, "", "check_factor", 2, "the dense check's refinement factor")
+        _check_integer(self, "", "max_check_rounds", 0, "the dense check's rounds")
+        for name, kind in (("bspline", BSplineOptions), ("paper", PaperOptions)):
+            if not isinstance(getattr(self, name), kind):
+                raise ConfigError(f"PlanOptions.{name} = {getattr(self, name)!r}: give a "
+                                  f"{kind.__name__}")
+        self.bspline.check()
+        self.paper.check()
         tol = self.feasibility_tolerance
         if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 0 < tol < 1:
             raise ConfigError(
                 f"PlanOptions.feasibility_tolerance = {tol!r}: the largest relative limit excess "
-                f"must be in (0, 1) (default {defaults['feasibility_tolerance']:g})"
+                f"must be in (0, 1) (default {PlanOptions().feasibility_tolerance:g})"
             )
         if not isinstance(self.ipopt, dict):
             raise ConfigError(
@@ -572,7 +607,7 @@ def _refine(
     Returns:
         The solutions (in order), the history rows, and totals (iterations, build, solve).
     """
-    timing = BSplineTiming(dyn.gamma_end, opts.control_points, opts.degree)
+    timing = BSplineTiming(dyn.gamma_end, opts.bspline.control_points, opts.bspline.degree)
     x = timing.initial_guess()
     t_f = initial_time(dyn, timing, x)
     solutions: list[_Solved] = []
@@ -580,7 +615,7 @@ def _refine(
     totals = {"iterations": 0, "build": 0.0, "solve": 0.0}
     ipopt: dict[str, Any] = {}
     while True:
-        tau = bspline_samples(timing, opts.samples_per_span)
+        tau = bspline_samples(timing, opts.bspline.samples_per_span)
         try:
             solved = _solve(dyn, timing, tau, x, t_f, opts, progress, ipopt=ipopt)
         except SolverError as exc:
@@ -601,10 +636,10 @@ def _refine(
             progress("refine", {"round": len(history), "control_points": timing.n_ctrl,
                                 "t_f": solved.t_f, "iterations": solved.iterations})
         best = min(s.t_f for s in solutions[:-1]) if len(solutions) > 1 else np.inf
-        if (best - solved.t_f) / solved.t_f < opts.refine_tolerance:
+        if (best - solved.t_f) / solved.t_f < opts.bspline.refine_tolerance:
             break
         new = refinement_knots(timing, solved, profile, opts.check_factor)
-        if new.size == 0 or timing.n_ctrl + new.size > opts.max_control_points:
+        if new.size == 0 or timing.n_ctrl + new.size > opts.bspline.max_control_points:
             break
         finer = _with_knots(timing, new)
         x, t_f = timing.transfer(solved.x, finer), solved.t_f
@@ -659,13 +694,13 @@ def _plan_paper(dyn: PathDynamics, opts: PlanOptions, progress: Progress | None)
 
     See PaperTiming for the parameterisation.
     """
-    lo, hi = opts.paper_powers
+    lo, hi = opts.paper.powers
     timing = PaperTiming(dyn.gamma_end, lo, hi)
-    x, t_f = timing.initial_guess(opts.seed), opts.paper_t_f
+    x, t_f = timing.initial_guess(opts.paper.seed), opts.paper.t_f
     # From the random start, a coarse sampling (50 intervals) finds the neighbourhood of the
     # optimum cheaply; the paper's m intervals then refine it (IPOPT converges poorly from far
     # away when thousands of nearly identical samples touch the same limit).
-    stages = sorted({min(PAPER_COARSE_INTERVALS, opts.paper_samples), opts.paper_samples})
+    stages = sorted({min(PAPER_COARSE_INTERVALS, opts.paper.samples), opts.paper.samples})
     history: list[dict[str, Any]] = []
     iterations, build, solve_t = 0, 0.0, 0.0
     for m in stages:
@@ -861,4 +896,4 @@ def _verified_plan(
     return result
 
 
-__all__ = ["METHODS", "PlanOptions", "plan", "prepare"]
+__all__ = ["METHODS", "BSplineOptions", "PaperOptions", "PlanOptions", "plan", "prepare"]

@@ -114,9 +114,10 @@ class BSplineTiming(Timing):
     knots: np.ndarray | None = field(default=None, repr=False)
     name: str = "bspline"
     retry_hint: ClassVar[str] = (
-        "more PlanOptions.control_points or PlanOptions.max_control_points"
+        "more PlanOptions.bspline.control_points or PlanOptions.bspline.max_control_points"
     )
-    retry_options: ClassVar[tuple[str, ...]] = ("control_points", "max_control_points")
+    retry_options: ClassVar[tuple[str, ...]] = ("bspline.control_points",
+                                                 "bspline.max_control_points")
 
     def __post_init__(self) -> None:
         if self.degree < 5:
@@ -287,8 +288,8 @@ class PaperTiming(Timing):
     # The paper's method is reproduced as it was solved before scaling existed: its few
     # polynomial directions are well scaled in τ already.
     scaled: bool = False
-    retry_hint: ClassVar[str] = "another PlanOptions.seed, or more PlanOptions.paper_samples"
-    retry_options: ClassVar[tuple[str, ...]] = ("seed", "paper_samples")
+    retry_hint: ClassVar[str] = "another PlanOptions.paper.seed, or more PlanOptions.paper.samples"
+    retry_options: ClassVar[tuple[str, ...]] = ("paper.seed", "paper.samples")
 
     def __post_init__(self) -> None:
         if self.lowest_power < 4:
@@ -362,7 +363,7 @@ class PaperTiming(Timing):
         G = ends @ C
         if np.linalg.cond(G) > 1e12:
             raise ConfigError("paper timing: the random blend is singular; use another "
-                              "PlanOptions.seed", options=("seed",))
+                              "PlanOptions.paper.seed", options=("paper.seed",))
         return C @ np.linalg.solve(G, np.array([self.gamma_end, 0.0, 0.0, 0.0]))
 
     def initial_guess(self, seed: int = 0) -> np.ndarray:

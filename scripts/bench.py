@@ -51,7 +51,7 @@ import yaml
 import planner
 from planner.bound import TablePath, profile_time
 from planner.joint_paths import read_csv
-from planner.solve import default_path
+from planner.solve import BSplineOptions, default_path
 
 log = logging.getLogger("bench")
 ROOT = Path(__file__).resolve().parent.parent
@@ -394,8 +394,10 @@ def make_config(quick: bool, repeat: int) -> Config:
             ("Panda", "robots/panda.yaml")]
     if quick:
         return Config(True, repeat, arms, 10.0, [0.1, 10.0], [1001], 3,
-                      planner.PlanOptions(nodes=801, max_control_points=20, simulate=False),
-                      "PlanOptions(nodes=801, max_control_points=20, simulate=False)")
+                      planner.PlanOptions(nodes=801, simulate=False,
+                                          bspline=BSplineOptions(max_control_points=20)),
+                      "PlanOptions(nodes=801, bspline=BSplineOptions(max_control_points=20), "
+                      "simulate=False)")
     return Config(False, repeat, arms, 10.0, [0.05, 0.1, 1.0, 10.0, 100.0, 250.0],
                   [1001, 2001, 4001], 5, planner.PlanOptions(), "default PlanOptions()")
 

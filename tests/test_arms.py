@@ -26,7 +26,7 @@ from planner.kinematics import JointPath
 from planner.paths import make_path
 from planner.result import Plan
 from planner.robot import Robot, load_robot
-from planner.solve import PlanOptions, plan
+from planner.solve import BSplineOptions, PlanOptions, plan
 
 ROBOTS = ROOT / "robots"
 ERD = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix/share/example-robot-data/robots"
@@ -40,7 +40,7 @@ LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 def quick() -> PlanOptions:
     """Quick planning options for tests (the defaults are 2001 nodes, up to 120 points)."""
-    return PlanOptions(nodes=801, control_points=12, max_control_points=20)
+    return PlanOptions(nodes=801, bspline=BSplineOptions(control_points=12, max_control_points=20))
 
 
 def urdf_limits(urdf: Path) -> dict[str, dict[str, float]]:

@@ -18,7 +18,7 @@ from planner.cli import MAX_CSV_ROWS, MAX_MESSAGE, UsageError, _check_output_siz
 from planner.config import MAX_YAML_BYTES
 from planner.errors import ConfigError, ModelError
 from planner.robot import load_robot
-from planner.solve import default_path
+from planner.solve import BSplineOptions, PaperOptions, default_path
 
 
 def load(tmp: Path, cfg: dict[str, Any]) -> Any:
@@ -327,8 +327,8 @@ def test_help_shows_the_numeric_defaults(capsys: pytest.CaptureFixture[str]) -> 
     assert main(["--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
     defaults = PlanOptions()
-    for value in (defaults.nodes, defaults.control_points, defaults.max_control_points,
-                  defaults.paper_samples):
+    for value in (defaults.nodes, defaults.bspline.control_points,
+                  defaults.bspline.max_control_points, defaults.paper.samples):
         assert f"default {value}" in text
 
 
@@ -389,8 +389,8 @@ def test_paper_method_reports_its_problem_build() -> None:
 
     events: list[tuple[str, dict]] = []
     robot = load_robot(ROOT / "robots" / "scara.yaml")
-    plan(robot, options=PlanOptions(method="paper", paper_samples=120, nodes=801, verify=False,
-                                    simulate=False, lower_bound=False),
+    plan(robot, options=PlanOptions(method="paper", paper=PaperOptions(samples=120), nodes=801,
+                                    verify=False, simulate=False, lower_bound=False),
          progress=lambda stage, info: events.append((stage, dict(info))))
     builds = [info["samples"] for stage, info in events if stage == "build"]
     assert builds == [51, 121]
@@ -405,7 +405,8 @@ def test_warm_started_solves_start_near_feasible() -> None:
 
     events: list[dict] = []
     robot = load_robot(ROOT / "robots" / "scara.yaml")
-    plan(robot, options=PlanOptions(nodes=801, max_control_points=30, simulate=False),
+    plan(robot, options=PlanOptions(nodes=801, bspline=BSplineOptions(max_control_points=30),
+                                    simulate=False),
          progress=lambda stage, info: events.append(dict(info, stage=stage)))
     solves = [e for e in events if e["stage"] == "solve"]
     firsts = [e for k, e in enumerate(solves) if k == 0 or e["iteration"] <= solves[k - 1][

@@ -34,7 +34,7 @@ from planner.kinematics import IKOptions, solve_joint_path
 from planner.limits import pointwise_limits
 from planner.paths import make_path
 from planner.robot import load_robot
-from planner.solve import PlanOptions, plan
+from planner.solve import BSplineOptions, PaperOptions, PlanOptions, plan
 
 INPUTS = DATA / "inputs"
 SCRIPT = ROOT / "scripts" / "plan.py"
@@ -43,7 +43,7 @@ SLIDER_URDF = DATA / "slider.urdf"
 QUICK = ["--no-plots", "--quiet", "--max-control-points", "20", "--samples", "400"]
 LINE = {"type": "line", "start": [0.0, 0.0, 0.0], "end": [1.0, 0.0, 0.0]}
 #: Library plans on the slider: small, and without the slow extras.
-FAST = {"nodes": 400, "max_control_points": 20, "lower_bound": False, "simulate": False}
+FAST = {"nodes": 400, "lower_bound": False, "simulate": False}
 
 
 def slider_config(**changes: Any) -> dict[str, Any]:
@@ -177,8 +177,8 @@ def test_negative_seed_on_the_command_line(capsys) -> None:
 
 
 def test_negative_seed_in_plan_options() -> None:
-    with raises(ConfigError, "seed", "-1", ">= 0", "default 0"):
-        PlanOptions(seed=-1).check()
+    with raises(ConfigError, "paper.seed", "-1", ">= 0", "default 0"):
+        PlanOptions(paper=PaperOptions(seed=-1)).check()
 
 
 def test_usage_error_is_a_planner_error() -> None:
@@ -210,17 +210,21 @@ def test_invalid_ipopt_value() -> None:
 @pytest.mark.parametrize(
     ("changes", "words"),
     [
-        ({"max_control_points": 10}, ["max_control_points", "= 10", ">= 12", "default 120"]),
-        ({"samples_per_span": 1}, ["samples_per_span", "= 1", ">= 2", "default 4"]),
+        ({"bspline": BSplineOptions(max_control_points=10)},
+         ["bspline.max_control_points", "= 10", ">= 12", "default 120"]),
+        ({"bspline": BSplineOptions(samples_per_span=1)},
+         ["bspline.samples_per_span", "= 1", ">= 2", "default 4"]),
         ({"check_factor": 1}, ["check_factor", "= 1", ">= 2", "default 10"]),
         ({"feasibility_tolerance": 0.0}, ["feasibility_tolerance", "= 0.0", "(0, 1)", "1e-06"]),
         ({"feasibility_tolerance": -1e-6}, ["feasibility_tolerance", "(0, 1)"]),
-        ({"degree": 4}, ["degree", "= 4", ">= 5", "default 5"]),
-        ({"paper_samples": 5}, ["paper_samples", "= 5", ">= 10", "default 5000"]),
-        ({"seed": -3}, ["seed", "= -3", ">= 0", "default 0"]),
+        ({"bspline": BSplineOptions(degree=4)}, ["bspline.degree", "= 4", ">= 5", "default 5"]),
+        ({"paper": PaperOptions(samples=5)}, ["paper.samples", "= 5", ">= 10", "default 5000"]),
+        ({"paper": PaperOptions(seed=-3)}, ["paper.seed", "= -3", ">= 0", "default 0"]),
+        ({"paper": {"seed": 1}}, ["PlanOptions.paper", "PaperOptions"]),
         ({"nodes": 10}, ["nodes", ">= 50", "default 2001"]),
         ({"nodes": 100.5}, ["nodes", "integer"]),
-        ({"control_points": 3}, ["control_points", ">= 9", "default 12"]),
+        ({"bspline": BSplineOptions(control_points=3)},
+         ["bspline.control_points", ">= 9", "default 12"]),
     ],
 )
 def test_plan_options_out_of_range(changes: dict[str, Any], words: list[str]) -> None:

@@ -24,7 +24,7 @@ from conftest import DATA, ROOT, fd_func, write_config
 from scipy.optimize import brentq
 from toppra.interpolator import AbstractGeometricPath
 
-from planner import PlanOptions, plan
+from planner import BSplineOptions, PlanOptions, plan
 from planner.cli import main
 from planner.errors import ConfigError, PathError
 from planner.joint_paths import JointSpacePath, from_function, read_csv
@@ -247,7 +247,7 @@ def test_function_form_plans_as_the_points_do(tmp_path: Path) -> None:
         zero = np.zeros((g.size, 2))
         return a + np.outer(g, e), np.tile(e, (g.size, 1)), zero, zero
 
-    opts = PlanOptions(nodes=801, max_control_points=30, simulate=False)
+    opts = PlanOptions(nodes=801, bspline=BSplineOptions(max_control_points=30), simulate=False)
     given = plan(robot, from_function(robot, line, length), opts)
     points = plan(robot, default_path(robot), opts)
     assert given.verification.ok
@@ -329,7 +329,8 @@ def test_panda_plans_with_frankas_limits() -> None:
     jerk = [7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0]  # rad/s³
     assert [j.acceleration_limit for j in robot.joints] == accel
     assert [j.jerk_limit for j in robot.joints] == jerk
-    result = plan(robot, options=PlanOptions(nodes=801, max_control_points=40, simulate=False))
+    spline = BSplineOptions(max_control_points=40)
+    result = plan(robot, options=PlanOptions(nodes=801, bspline=spline, simulate=False))
     assert result.verification.ok
     peaks = {lim.name: lim.peak for lim in result.verification.limits}
     for j, a, jj in zip(robot.joints, accel, jerk, strict=True):

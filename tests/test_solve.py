@@ -25,10 +25,10 @@ from conftest import (
 
 from planner.errors import ConfigError, InfeasibleError, SolverError
 from planner.robot import load_robot
-from planner.solve import PlanOptions, plan
+from planner.solve import BSplineOptions, PaperOptions, PlanOptions, plan
 
 #: Small but complete settings: refinement 12 → 19 → 33 control points, dense check, verify.
-QUICK = {"control_points": 12, "max_control_points": 40, "lower_bound": False}
+QUICK = {"bspline": BSplineOptions(control_points=12, max_control_points=40), "lower_bound": False}
 
 
 @pytest.fixture(scope="module")
@@ -158,8 +158,8 @@ def test_slider_tends_to_distance_over_speed():
     robot = load_robot(DATA / "slider.yaml")
     t = []
     for n in (12, 24, 48):
-        p = plan(robot, options=PlanOptions(nodes=201, control_points=n, max_control_points=n,
-                                             lower_bound=False))
+        spline = BSplineOptions(control_points=n, max_control_points=n)
+        p = plan(robot, options=PlanOptions(nodes=201, bspline=spline, lower_bound=False))
         assert p.verification.ok, p.verification.summary()
         t.append(p.t_f)
     d_over_v = 1.0 / 0.5
@@ -169,7 +169,7 @@ def test_slider_tends_to_distance_over_speed():
 
 @pytest.mark.slow
 def test_paper_method_is_feasible_and_slower_than_bspline(scara, scara_path, scara_dyn, scara_plan):
-    paper = plan(scara, scara_path, PlanOptions(method="paper", paper_samples=1000),
+    paper = plan(scara, scara_path, PlanOptions(method="paper", paper=PaperOptions(samples=1000)),
                  dynamics=scara_dyn)
     assert paper.verification.ok, paper.verification.summary()
     # The paper's form: 4 polynomials × powers t^5 … t^10, blended by Eq. 26, gives back the
@@ -284,8 +284,8 @@ def test_solver_failure_raises_with_status_and_worst(scara, scara_path, scara_dy
     assert err.value.worst
     # Where (time, τ, γ) and a hint.
     assert re.search(r"at t = [-\d.e+]+ s \(τ = [-\d.e+]+, γ = [-\d.e+]+\)", str(err.value))
-    assert "try more PlanOptions.control_points" in str(err.value)
-    assert err.value.options == ("control_points", "max_control_points")
+    assert "try more PlanOptions.bspline.control_points" in str(err.value)
+    assert err.value.options == ("bspline.control_points", "bspline.max_control_points")
     assert set(err.value.where) == {"t", "tau", "gamma"}
     # The command line names its own flags instead.
     from planner.cli import with_flags
@@ -306,8 +306,8 @@ def test_a_failing_bound_is_reported_with_the_verified_plan(scara, scara_path, s
         raise SolverError("toppra failed (test)", status="test")
 
     monkeypatch.setattr(planner.bound, "lower_bound", broken)
-    opts = PlanOptions(control_points=12, max_control_points=20, lower_bound=True,
-                       simulate=False)
+    opts = PlanOptions(bspline=BSplineOptions(control_points=12, max_control_points=20),
+                       lower_bound=True, simulate=False)
     result = plan(scara, scara_path, opts, dynamics=scara_dyn)
     assert result.verification.ok
     assert result.lower_bound is None

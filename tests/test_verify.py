@@ -19,7 +19,7 @@ from conftest import L1, L2, SCARA_YAML, scara_config, write_config
 from planner.limits import pointwise_limits
 from planner.result import Plan
 from planner.robot import load_robot
-from planner.solve import PlanOptions, plan
+from planner.solve import BSplineOptions, PlanOptions, plan
 from planner.verify import (
     LOCATE_WITHIN,
     _grid_peak_candidates,
@@ -37,8 +37,8 @@ QUANTITY = {"velocity": "qd", "acceleration": "qdd", "jerk": "qddd", "torque": "
 @pytest.fixture(scope="module")
 def shipped() -> Plan:
     """The plan of robots/scara.yaml, not yet verified."""
-    options = PlanOptions(max_control_points=40, verify=False, simulate=False,
-                          lower_bound=False)
+    options = PlanOptions(bspline=BSplineOptions(max_control_points=40), verify=False,
+                          simulate=False, lower_bound=False)
     return plan(load_robot(SCARA_YAML), options=options)
 
 
