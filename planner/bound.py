@@ -997,8 +997,8 @@ def lower_bound(
         description.
 
     Raises:
-        InfeasibleError: If the path is infeasible even at rest at its ends (holding torque
-            above a torque or voltage limit), or no timing of the relaxation reaches the end.
+        InfeasibleError: If the arm cannot even start or stop at the ends of the path
+            (planner.limits.check_at_rest), or no timing of the relaxation reaches the end.
         SolverError: If toppra fails numerically.
     """
     t0 = time.perf_counter()

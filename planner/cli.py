@@ -137,11 +137,13 @@ def build_parser() -> Parser:
         "blend of four polynomials (Eq. 22-27)",
     )
     p.add_argument(
-        "--samples",
+        "--nodes",
+        "--samples",  # its former name, kept working
+        dest="nodes",
         type=_positive(int),
         metavar="N",
         help="nodes of the inverse-kinematics and dynamics-table grid along the path "
-        f"(default {DEFAULTS.nodes})",
+        f"(default {DEFAULTS.nodes}; --samples is the same flag)",
     )
     p.add_argument(
         "--control-points",
@@ -326,8 +328,8 @@ def _fmt(value: Any) -> str:
 def plan_options(args: argparse.Namespace) -> Any:
     """The planner's options from the arguments (only those given override its defaults)."""
     options = PlanOptions(method=args.method)
-    if args.samples is not None:
-        options.nodes = args.samples
+    if args.nodes is not None:
+        options.nodes = args.nodes
     if args.control_points is not None:
         options.bspline.control_points = args.control_points
     if args.max_control_points is not None:
@@ -608,7 +610,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 #: The flag of each planner option (PlanOptions field) the command line sets.
 OPTION_FLAGS = {
     "method": "--method",
-    "nodes": "--samples",
+    "nodes": "--nodes",
     "bspline.control_points": "--control-points",
     "bspline.max_control_points": "--max-control-points",
     "paper.samples": "--paper-samples",

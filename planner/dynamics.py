@@ -193,13 +193,13 @@ def drive_torque(robot: Robot, v: dict[str, Any], gd: Any, gdd: Any) -> Any:
     Returns:
         T_c with one row per joint.
     """
-    tau = v["m"] * gdd + v["c"] * gd**2 + v["g"]
+    rigid = v["m"] * gdd + v["c"] * gd**2 + v["g"]
     rows = []
     qd = v["dq"] * gd
-    x = v["s"] * gd**2
-    k = robot.contact.scale(x) if robot.contact.force > 0 else 0.0
+    speed2 = v["s"] * gd**2
+    k = robot.contact.scale(speed2) if robot.contact.force > 0 else 0.0
     for j, spec in enumerate(robot.joints):
-        t = tau[j, :] + spec.friction.torque(qd[j, :])
+        t = rigid[j, :] + spec.friction.torque(qd[j, :])
         if robot.contact.force > 0:
             t = t + k * v["jc"][j, :] * gd
         rows.append(t)
@@ -208,22 +208,22 @@ def drive_torque(robot: Robot, v: dict[str, Any], gd: Any, gdd: Any) -> Any:
 
 def drive_torque_rate(robot: Robot, v: dict[str, Any], gd: Any, gdd: Any, gddd: Any) -> Any:
     """Time derivative dT_c/dt (N m/s), rows per joint."""
-    tau_d = (
+    rigid_rate = (
         v["dm"] * gd * gdd + v["m"] * gddd + v["dc"] * gd**3 + 2 * v["c"] * gd * gdd + v["dg"] * gd
     )
     qd, qdd, _ = joint_motion(v, gd, gdd, 0.0 * gd)
     contact = robot.contact
     rows = []
     if contact.force > 0:
-        x = v["s"] * gd**2
-        xd = v["ds"] * gd**3 + 2 * v["s"] * gd * gdd
-        k = contact.scale(x)
-        dk = -0.5 * k / (x + contact.smoothing_velocity**2)
+        speed2 = v["s"] * gd**2
+        speed2_rate = v["ds"] * gd**3 + 2 * v["s"] * gd * gdd
+        k = contact.scale(speed2)
+        dk = -0.5 * k / (speed2 + contact.smoothing_velocity**2)
     for j, spec in enumerate(robot.joints):
-        t = tau_d[j, :] + spec.friction.torque_rate(qd[j, :], qdd[j, :])
+        t = rigid_rate[j, :] + spec.friction.torque_rate(qd[j, :], qdd[j, :])
         if contact.force > 0:
             jc, djc = v["jc"][j, :], v["djc"][j, :]
-            t = t + (djc * gd**2 + jc * gdd) * k + jc * gd * dk * xd
+            t = t + (djc * gd**2 + jc * gdd) * k + jc * gd * dk * speed2_rate
         rows.append(t)
     return _stack(rows)
 

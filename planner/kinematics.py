@@ -351,6 +351,91 @@ def _where(gamma: float, p: np.ndarray, unit: str) -> str:
     return f"at γ = {gamma:.6g} {unit}, point ({', '.join(f'{x:.4f}' for x in p)}) m"
 
 
+def _check_orientation_task(robot: Robot, sample: PathSample) -> None:
+    """Raise KinematicsError if the path's orientation and the task do not fit together."""
+    if not robot.is_pose_task and sample.rotation is not None:
+        raise KinematicsError(
+            f"the path sets an orientation but the task is {'+'.join(robot.task)} (position "
+            "only), so it would be ignored: use 'task: pose' or drop the path's orientation"
+        )
+    if robot.is_pose_task and sample.rotation is None:
+        raise KinematicsError(
+            "task 'pose' needs an orientation on the path: add 'orientation: fixed' or a list "
+            "of quaternions under path:"
+        )
+
+
+def _check_node(
+    robot: Robot, tm: TaskMap, opts: IKOptions, k: int, gamma: float, point: np.ndarray,
+    R_target: np.ndarray | None, pred: np.ndarray, qk: np.ndarray, err: float, Jx: np.ndarray,
+    unit: str,
+) -> float:
+    """Check one IK node: reached, on its branch, away from singularities, within range.
+
+    Args:
+        robot: The robot.
+        tm: The task map (its null rows, for the redundancy message).
+        opts: The IK options.
+        k: The node's index.
+        gamma: Its γ.
+        point: The path point there (m).
+        R_target: The path's orientation there, for a pose task.
+        pred: The configuration predicted from the previous node (rad or m).
+        qk: Newton's solution.
+        err: Its task error (m, or rad).
+        Jx: The task Jacobian (with the null rows) at qk.
+        unit: The path's unit of γ.
+
+    Returns:
+        The smallest singular value of Jx.
+
+    Raises:
+        KinematicsError: Naming the point, γ and what failed.
+    """
+    where = _where(gamma, point, unit)
+    if err > 1e-10:
+        if tm.null_rows is not None and _reachable_without_null_rows(
+                robot, pred, point, R_target, opts):
+            raise KinematicsError(
+                f"path point {where} is reachable, but not with the redundancy resolution: "
+                f"the {'+'.join(robot.task)} task leaves {tm.null_rows.shape[0]} joint "
+                "direction(s) free, which the planner holds at their start values "
+                "(extended Jacobian), and this point needs them to move; follow more task "
+                "components (e.g. task: [x, y]) or change initial_configuration",
+                where={"gamma": float(gamma)},
+            )
+        raise KinematicsError(
+            f"path point unreachable {where}: inverse kinematics stops {err:.3g} m (or rad) "
+            "away; move the path inside the workspace or change initial_configuration",
+            where={"gamma": float(gamma)},
+        )
+    jump = float(np.max(np.abs(qk - pred)))
+    if k > 0 and jump > opts.branch_jump:
+        raise KinematicsError(
+            f"inverse kinematics jumped branch {where}: the solution moved {jump:.3g} rad "
+            f"(or m) from its prediction; refine the grid (PlanOptions.nodes > "
+            f"{opts.nodes}) or keep the path away from singular configurations",
+            where={"gamma": float(gamma)}, options=("nodes",),
+        )
+    sigma = float(np.linalg.svd(Jx, compute_uv=False)[-1])
+    if sigma < opts.singular_value_min:
+        raise KinematicsError(
+            f"path passes through a singularity {where}: the task Jacobian's smallest "
+            f"singular value is {sigma:.3g} (< {opts.singular_value_min:g}); keep the "
+            "path away from the workspace boundary and aligned axes",
+            where={"gamma": float(gamma)},
+        )
+    for j in robot.joints:
+        if not j.lower - 1e-12 <= qk[j.index] <= j.upper + 1e-12:
+            raise KinematicsError(
+                f"path leaves joint '{j.name}' range {where}: q = {qk[j.index]:.6g} {j.unit}, "
+                f"range [{j.lower:.6g}, {j.upper:.6g}] {j.unit}; move the path or pick another "
+                "branch with initial_configuration",
+                where={"gamma": float(gamma), "joint": j.name},
+            )
+    return sigma
+
+
 def solve_joint_path(robot: Robot, path: Path, options: IKOptions | None = None) -> JointPath:
     """Follow the path with inverse kinematics by continuation from the initial configuration.
 
@@ -374,24 +459,13 @@ def solve_joint_path(robot: Robot, path: Path, options: IKOptions | None = None)
         )
     gamma = np.linspace(0.0, path.gamma_end, opts.nodes)
     sample = path.sample(gamma)
-    if not robot.is_pose_task and sample.rotation is not None:
-        raise KinematicsError(
-            f"the path sets an orientation but the task is {'+'.join(robot.task)} (position "
-            "only), so it would be ignored: use 'task: pose' or drop the path's orientation"
-        )
-    if robot.is_pose_task and sample.rotation is None:
-        raise KinematicsError(
-            "task 'pose' needs an orientation on the path: add 'orientation: fixed' or a list "
-            "of quaternions under path:"
-        )
+    _check_orientation_task(robot, sample)
     tm = TaskMap(robot, robot.initial_configuration)
     n, nq = gamma.size, robot.nq
     q = np.empty((n, nq))
     dq, ddq, dddq = np.empty_like(q), np.empty_like(q), np.empty_like(q)
     tool_dp, tool_ddp = np.empty((n, 3)), np.empty((n, 3))
     sig = np.empty(n)
-    lower = np.array([j.lower for j in robot.joints])
-    upper = np.array([j.upper for j in robot.joints])
     r1, r2, r3 = sample.motion(1), sample.motion(2), sample.motion(3)
     residual = 0.0
     qk = robot.initial_configuration.copy()
@@ -402,45 +476,8 @@ def solve_joint_path(robot: Robot, path: Path, options: IKOptions | None = None)
             qk = q[k - 1] + dq[k - 1] * h + ddq[k - 1] * h**2 / 2 + dddq[k - 1] * h**3 / 6
         pred = qk.copy()
         qk, err, Jx = tm.newton(qk, sample.p[k], R_target, opts)
-        where = _where(gamma[k], sample.p[k], path.unit)
-        if err > 1e-10:
-            if tm.null_rows is not None and _reachable_without_null_rows(
-                    robot, pred, sample.p[k], R_target, opts):
-                raise KinematicsError(
-                    f"path point {where} is reachable, but not with the redundancy resolution: "
-                    f"the {'+'.join(robot.task)} task leaves {tm.null_rows.shape[0]} joint "
-                    "direction(s) free, which the planner holds at their start values "
-                    "(extended Jacobian), and this point needs them to move; follow more task "
-                    "components (e.g. task: [x, y]) or change initial_configuration"
-                )
-            raise KinematicsError(
-                f"path point unreachable {where}: inverse kinematics stops {err:.3g} m (or rad) "
-                "away; move the path inside the workspace or change initial_configuration"
-            )
-        jump = float(np.max(np.abs(qk - pred)))
-        if k > 0 and jump > opts.branch_jump:
-            raise KinematicsError(
-                f"inverse kinematics jumped branch {where}: the solution moved {jump:.3g} rad "
-                f"(or m) from its prediction; refine the grid (PlanOptions.nodes > "
-                f"{opts.nodes}) or keep the path away from singular configurations",
-                where={"gamma": float(gamma[k])}, options=("nodes",),
-            )
-        s = np.linalg.svd(Jx, compute_uv=False)
-        sig[k] = s[-1]
-        if s[-1] < opts.singular_value_min:
-            raise KinematicsError(
-                f"path passes through a singularity {where}: the task Jacobian's smallest "
-                f"singular value is {s[-1]:.3g} (< {opts.singular_value_min:g}); keep the "
-                "path away from the workspace boundary and aligned axes"
-            )
-        bad = np.flatnonzero((qk < lower - 1e-12) | (qk > upper + 1e-12))
-        if bad.size:
-            j = robot.joints[int(bad[0])]
-            raise KinematicsError(
-                f"path leaves joint '{j.name}' range {where}: q = {qk[j.index]:.6g} {j.unit}, "
-                f"range [{j.lower:.6g}, {j.upper:.6g}] {j.unit}; move the path or pick another "
-                "branch with initial_configuration"
-            )
+        sig[k] = _check_node(robot, tm, opts, k, gamma[k], sample.p[k], R_target, pred, qk, err,
+                             Jx, path.unit)
         residual = max(residual, err)
         q[k] = qk
         dq[k], ddq[k], dddq[k], tool_dp[k], tool_ddp[k] = tm.derivatives(

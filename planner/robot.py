@@ -582,20 +582,7 @@ def load_robot(config_path: str | Path) -> Robot:
     cfg = read_yaml(config_path)
     check_keys(cfg, TOP_KEYS, str(config_path))
     base_dir = config_path.parent
-    urdf_spec = cfg.get("urdf")
-    if urdf_spec is None:
-        raise ConfigError(f"{config_path}: 'urdf:' is missing; give the URDF's path")
-    if not isinstance(urdf_spec, str):
-        raise ConfigError(
-            f"{config_path}: urdf = {urdf_spec!r} is a {type(urdf_spec).__name__}; give the "
-            "URDF's path (relative to the YAML) or package:<distribution>/<file>"
-        )
-    urdf_path = resolve_urdf(urdf_spec, base_dir)
-    model = _build_model(urdf_path)
-    locked = section(cfg, "locked_joints", "")
-    _check_urdf_semantics(urdf_path, locked)
-    model = _lock_joints(model, locked)
-    _check_serial(model, urdf_path)
+    urdf_path, model, locked = _read_model(cfg, config_path)
 
     frames = [f.name for f in model.frames]
     tool_frame = cfg.get("tool_frame")
@@ -614,48 +601,8 @@ def load_robot(config_path: str | Path) -> Robot:
     # A joint path has no task: nothing is solved for, q(γ) is given.
     task = [] if joint_space else _read_task(cfg, model.nq)
 
-    joint_names = list(model.names)[1:]
-    joints_cfg = section(cfg, "joints", "")
-    for name in joints_cfg:
-        if name in locked:
-            raise ConfigError(
-                f"joints.{name}: the joint is locked (locked_joints.{name} = {locked[name]!r}), "
-                "so it has no limits, friction or drive; remove it from joints: or from "
-                "locked_joints:"
-            )
-        if name not in joint_names:
-            raise ConfigError(
-                f"joints: '{name}' is not a joint of {urdf_path.name}; "
-                f"{did_you_mean(str(name), joint_names)}"
-            )
-    joints = []
-    for name in joint_names:
-        jcfg = joints_cfg.get(name) or {}
-        if not isinstance(jcfg, dict):
-            raise ConfigError(f"joints.{name}: expected a mapping")
-        joints.append(_read_joint(model, name, jcfg, urdf_path))
-    joints.sort(key=lambda j: j.index)
-    for j in joints:
-        if j.drive is not None:
-            model.armature[j.index] = j.drive.armature
-
-    q_units = " or ".join(sorted({j.unit for j in joints}, reverse=True))  # "rad or m"
-    q0 = vector(cfg, "initial_configuration", "", q_units)
-    if q0 is not None and len(q0) != model.nq:
-        raise ConfigError(
-            f"initial_configuration has {len(q0)} entries; expected {model.nq} ({q_units}), "
-            f"one per joint in order: {', '.join(j.name for j in joints)}"
-        )
-    given = q0 is not None
-    if not given and joint_space:
-        q0 = _first_point(path_cfg, model.nq)  # its range is the path's to check
-    q0 = np.array(q0) if q0 is not None else pin.neutral(model)
-    for j in joints if given or not joint_space else []:
-        if not j.lower <= q0[j.index] <= j.upper:
-            raise ConfigError(
-                f"initial_configuration: joint '{j.name}' = {q0[j.index]:.6g} {j.unit} lies "
-                f"outside its range [{j.lower:.6g}, {j.upper:.6g}] {j.unit}; give a value inside"
-            )
+    joints = _read_joints(cfg, model, locked, urdf_path)
+    q0 = _initial_configuration(cfg, model, joints, path_cfg if joint_space else None)
     if path_cfg.get("orientation") is not None and task != ["pose"]:
         raise ConfigError(
             f"path.orientation is set but task: {'+'.join(task)} follows the tool's position "
@@ -682,6 +629,92 @@ def load_robot(config_path: str | Path) -> Robot:
     )
     log.info("loaded %s: %d joints from %s", robot.name, robot.nq, urdf_path)
     return robot
+
+
+def _read_model(cfg: dict[str, Any], config_path: Path) -> tuple[Path, pin.Model, dict]:
+    """The URDF named by the YAML, loaded, checked, with its locked joints removed.
+
+    Returns:
+        The URDF's path, the reduced model and the ``locked_joints`` mapping.
+    """
+    urdf_spec = cfg.get("urdf")
+    if urdf_spec is None:
+        raise ConfigError(f"{config_path}: 'urdf:' is missing; give the URDF's path")
+    if not isinstance(urdf_spec, str):
+        raise ConfigError(
+            f"{config_path}: urdf = {urdf_spec!r} is a {type(urdf_spec).__name__}; give the "
+            "URDF's path (relative to the YAML) or package:<distribution>/<file>"
+        )
+    urdf_path = resolve_urdf(urdf_spec, config_path.parent)
+    model = _build_model(urdf_path)
+    locked = section(cfg, "locked_joints", "")
+    _check_urdf_semantics(urdf_path, locked)
+    model = _lock_joints(model, locked)
+    _check_serial(model, urdf_path)
+    return urdf_path, model, locked
+
+
+def _read_joints(
+    cfg: dict[str, Any], model: pin.Model, locked: dict, urdf_path: Path
+) -> list[JointSpec]:
+    """Every moving joint's limits, friction and drive, in q order; drives set the armature."""
+    joint_names = list(model.names)[1:]
+    joints_cfg = section(cfg, "joints", "")
+    for name in joints_cfg:
+        if name in locked:
+            raise ConfigError(
+                f"joints.{name}: the joint is locked (locked_joints.{name} = {locked[name]!r}), "
+                "so it has no limits, friction or drive; remove it from joints: or from "
+                "locked_joints:"
+            )
+        if name not in joint_names:
+            raise ConfigError(
+                f"joints: '{name}' is not a joint of {urdf_path.name}; "
+                f"{did_you_mean(str(name), joint_names)}"
+            )
+    joints = []
+    for name in joint_names:
+        jcfg = joints_cfg.get(name) or {}
+        if not isinstance(jcfg, dict):
+            raise ConfigError(f"joints.{name}: expected a mapping")
+        joints.append(_read_joint(model, name, jcfg, urdf_path))
+    joints.sort(key=lambda j: j.index)
+    for j in joints:
+        if j.drive is not None:
+            model.armature[j.index] = j.drive.armature
+    return joints
+
+
+def _initial_configuration(
+    cfg: dict[str, Any], model: pin.Model, joints: list[JointSpec],
+    joint_path: dict[str, Any] | None,
+) -> np.ndarray:
+    """The configuration at γ = 0 (rad or m): the YAML's, a joint path's first point, or neutral.
+
+    Args:
+        cfg: The YAML mapping.
+        model: The model.
+        joints: The joints, in q order.
+        joint_path: The ``path:`` section when it is a joint path, else None.
+    """
+    q_units = " or ".join(sorted({j.unit for j in joints}, reverse=True))  # "rad or m"
+    q0 = vector(cfg, "initial_configuration", "", q_units)
+    if q0 is not None and len(q0) != model.nq:
+        raise ConfigError(
+            f"initial_configuration has {len(q0)} entries; expected {model.nq} ({q_units}), "
+            f"one per joint in order: {', '.join(j.name for j in joints)}"
+        )
+    given = q0 is not None
+    if not given and joint_path is not None:
+        q0 = _first_point(joint_path, model.nq)  # its range is the path's to check
+    q0 = np.array(q0) if q0 is not None else pin.neutral(model)
+    for j in joints if given or joint_path is None else []:
+        if not j.lower <= q0[j.index] <= j.upper:
+            raise ConfigError(
+                f"initial_configuration: joint '{j.name}' = {q0[j.index]:.6g} {j.unit} lies "
+                f"outside its range [{j.lower:.6g}, {j.upper:.6g}] {j.unit}; give a value inside"
+            )
+    return q0
 
 
 def _first_point(path_cfg: dict[str, Any], nq: int) -> list[float] | None:

@@ -371,11 +371,11 @@ class ArmModel:
 
     def resistive(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Friction plus contact torque (N m), in the model's velocity order."""
-        tau = self._kc * np.tanh(qd * self._inv_eps) + self._kv * qd
+        torque = self._kc * np.tanh(qd * self._inv_eps) + self._kv * qd
         if self._force > 0:
             J, vel = self._contact_velocity(q, qd)
-            tau += self._contact_scale(vel) * vel.dot(J)
-        return tau
+            torque += self._contact_scale(vel) * vel.dot(J)
+        return torque
 
     def _contact_scale(self, vel: np.ndarray) -> float:
         """The contact's factor μ f_n / sqrt(|v|² + ε_v²) (N s/m) for the tool velocity v (m/s).
@@ -394,16 +394,16 @@ class ArmModel:
         q = y[:n]
         qd = y[n:n2]
         i_u, t_u = self._inputs(t)
-        tau = self._B.dot(y)
-        tau -= self._kc * np.tanh(qd * self._inv_eps)
+        torque = self._B.dot(y)
+        torque -= self._kc * np.tanh(qd * self._inv_eps)
         if t_u is not None:
-            tau += t_u
+            torque += t_u
         if self._force > 0:
             J = pin.computeFrameJacobian(self.model, self.data, q, self.fid, LWA)
             J = J.reshape(6, 1)[:3] if n == 1 else J[:3]  # Pinocchio flattens a 6 x 1 result
             vel = J.dot(qd)
-            tau -= (self._force / math.sqrt(vel.dot(vel) + self._eps_v2)) * vel.dot(J)
-        qdd = pin.aba(self.model, self.data, q, qd, tau)
+            torque -= (self._force / math.sqrt(vel.dot(vel) + self._eps_v2)) * vel.dot(J)
+        qdd = pin.aba(self.model, self.data, q, qd, torque)
         return np.concatenate((qd, qdd, self._A.dot(y) + i_u))
 
     def resistive_derivatives(
@@ -430,7 +430,7 @@ class ArmModel:
         """
         n = self.nq
         th = np.tanh(qd * self._inv_eps)
-        tau = self._kc * th + self._kv * qd
+        torque = self._kc * th + self._kv * qd
         d_qd = np.diag(self._kc * self._inv_eps * (1.0 - th * th) + self._kv)
         d_q = np.zeros((n, n))
         if self._force > 0:
@@ -450,10 +450,10 @@ class ArmModel:
             g = vel.dot(J)
             dvel_dq = np.tensordot(qd, dJ, axes=1)  # (3, nv)
             H = dJ.transpose(0, 2, 1).dot(vel)  # (nv, nv)
-            tau += s * g
+            torque += s * g
             d_qd += s * J.T.dot(J) - (s / w) * np.outer(g, g)
             d_q += s * (H + J.T.dot(dvel_dq)) - (s / w) * np.outer(g, vel.dot(dvel_dq))
-        return tau, d_q, d_qd
+        return torque, d_q, d_qd
 
     def jac(self, t: float, y: np.ndarray) -> np.ndarray:
         """Exact ∂(dy/dt)/∂y at time t (s), (size, size).
@@ -465,11 +465,11 @@ class ArmModel:
         n, n2 = self.nq, self._n2
         q, qd = y[:n], y[n:n2]
         _, t_u = self._inputs(t)
-        tau_r, dr_dq, dr_dqd = self.resistive_derivatives(q, qd)
-        tau = self._B_drive.dot(y) - tau_r
+        resist, dr_dq, dr_dqd = self.resistive_derivatives(q, qd)
+        torque = self._B_drive.dot(y) - resist
         if t_u is not None:
-            tau += t_u
-        ddq_dq, ddq_dqd, minv = pin.computeABADerivatives(self.model, self.data, q, qd, tau)
+            torque += t_u
+        ddq_dq, ddq_dqd, minv = pin.computeABADerivatives(self.model, self.data, q, qd, torque)
         # Pinocchio may fill only the upper triangle of M⁻¹ (and returns a view of data):
         # rebuild the symmetric matrix from it, which also copies it.
         minv = np.triu(minv)
@@ -592,8 +592,8 @@ def _plan_signals(
         x.append(ts[1:])
     x = np.concatenate(x)
     u = PiecewiseCubic(np.concatenate(c_u, axis=1), x)
-    tau = PiecewiseCubic(np.concatenate(c_t, axis=1), x)
-    return u, tau, time.perf_counter() - t0, start
+    planned_torque = PiecewiseCubic(np.concatenate(c_t, axis=1), x)
+    return u, planned_torque, time.perf_counter() - t0, start
 
 
 def simulate(

@@ -200,24 +200,24 @@ class DirectModel:
         qd = d1 * gd_
         qdd = d2 * gd_**2 + d1 * gdd_
         qddd = d3 * gd_**3 + 3 * d2 * gd_ * gdd_ + d1 * gddd_
-        tau, tau_d, tau_c, tau_dc = self._dynamics(q, qd, qdd, qddd)
+        torque, torque_rate, contact, contact_rate = self._dynamics(q, qd, qdd, qddd)
         out = {"q": q, "qd": qd, "qdd": qdd, "qddd": qddd, "d1": d1, "d2": d2, "d3": d3}
         # Drive torque: rigid body, then friction, then contact.
         for j, spec in enumerate(robot.joints):
-            tau[:, j] += spec.friction.torque(qd[:, j])
-            tau_d[:, j] += spec.friction.torque_rate(qd[:, j], qdd[:, j])
-        tau += tau_c
-        tau_d += tau_dc
-        out["torque"], out["torque_rate"] = tau, tau_d
+            torque[:, j] += spec.friction.torque(qd[:, j])
+            torque_rate[:, j] += spec.friction.torque_rate(qd[:, j], qdd[:, j])
+        torque += contact
+        torque_rate += contact_rate
+        out["torque"], out["torque_rate"] = torque, torque_rate
         for key in ("current", "current_rate", "voltage", "power"):
             out[key] = np.full((K, nq), np.nan)
         for j, spec in enumerate(robot.joints):
             dr = spec.drive
             if dr is None:
                 continue
-            out["current"][:, j] = dr.current(tau[:, j])
-            out["current_rate"][:, j] = dr.current_rate(tau_d[:, j])
-            out["voltage"][:, j] = dr.voltage(qd[:, j], tau[:, j], tau_d[:, j])
+            out["current"][:, j] = dr.current(torque[:, j])
+            out["current_rate"][:, j] = dr.current_rate(torque_rate[:, j])
+            out["voltage"][:, j] = dr.voltage(qd[:, j], torque[:, j], torque_rate[:, j])
             out["power"][:, j] = out["voltage"][:, j] * out["current"][:, j]
         out["gamma"], out["gamma_d"] = g, gd
         out["tool_v"] = sample.dp * gd_
@@ -330,16 +330,16 @@ class DirectModel:
         model, data, fid, nq, lower = self.model, self.data, self.fid, self.nq, self._lower
         K = q.shape[0]
         contact = self.robot.contact
-        tau, tau_d = np.empty((K, nq)), np.empty((K, nq))
+        torque, torque_rate = np.empty((K, nq)), np.empty((K, nq))
         if contact.force > 0:
             J, dJ = np.empty((K, 3, nq)), np.empty((K, 3, nq))
         for k in range(K):
             qk, qdk, qddk = q[k], qd[k], qdd[k]
-            tau[k] = pin.rnea(model, data, qk, qdk, qddk)
+            torque[k] = pin.rnea(model, data, qk, qdk, qddk)
             dq_, dv_, _ = pin.computeRNEADerivatives(model, data, qk, qdk, qddk)
             rate = dq_ @ qdk + dv_ @ qddk  # before crba, which reuses the same Data
             M = pin.crba(model, data, qk)
-            tau_d[k] = rate + np.where(lower, M.T, M) @ qddd[k]
+            torque_rate[k] = rate + np.where(lower, M.T, M) @ qddd[k]
             if contact.force > 0:
                 pin.computeJointJacobiansTimeVariation(model, data, qk, qdk)
                 pin.updateFramePlacements(model, data)
@@ -347,18 +347,18 @@ class DirectModel:
                 dJ[k] = motion_matrix(
                     pin.getFrameJacobianTimeVariation(model, data, fid, LWA), nq)[:3]
         if contact.force <= 0:
-            return tau, tau_d, np.zeros((K, nq)), np.zeros((K, nq))
+            return torque, torque_rate, np.zeros((K, nq)), np.zeros((K, nq))
         # μ f_n Jᵀ v / sqrt(|v|² + ε²) and its time derivative, all instants at once.
         v = np.einsum("kij,kj->ki", J, qd)
         a = np.einsum("kij,kj->ki", J, qdd) + np.einsum("kij,kj->ki", dJ, qd)
         den = np.sqrt(np.einsum("ki,ki->k", v, v) + contact.smoothing_velocity**2)[:, None]
         Jv = np.einsum("kij,ki->kj", J, v)
-        tau_c = contact.force * Jv / den
-        tau_dc = contact.force * (
+        contact_torque = contact.force * Jv / den
+        contact_rate = contact.force * (
             (np.einsum("kij,ki->kj", dJ, v) + np.einsum("kij,ki->kj", J, a)) / den
             - Jv * np.einsum("ki,ki->k", v, a)[:, None] / den**3
         )
-        return tau, tau_d, tau_c, tau_dc
+        return torque, torque_rate, contact_torque, contact_rate
 
 
 def anchor(d: dict[str, np.ndarray], k: int) -> Anchor:

@@ -234,8 +234,8 @@ def test_plan_options_out_of_range(changes: dict[str, Any], words: list[str]) ->
 
 def test_out_of_range_option_names_its_flag_on_the_command_line(tmp_path: Path, capsys) -> None:
     # The library names PlanOptions.nodes; the command line its own flag for it.
-    line = cli_error([DATA / "slider.yaml", "--samples", "10", "--out", tmp_path / "out"], capsys,
-                     "--samples = 10", ">= 50")
+    line = cli_error([DATA / "slider.yaml", "--nodes", "10", "--out", tmp_path / "out"], capsys,
+                     "--nodes = 10", ">= 50")
     assert "PlanOptions" not in line
 
 
@@ -329,7 +329,7 @@ def test_ik_grid_hint_names_the_option() -> None:
     with raises(KinematicsError, "raise PlanOptions.nodes") as err:
         solve_joint_path(robot, make_path(LINE), IKOptions(nodes=2))
     assert err.value.options == ("nodes",)
-    assert "raise --samples" in cli.with_flags(err.value)
+    assert "raise --nodes" in cli.with_flags(err.value)
 
 
 @pytest.mark.parametrize("count", [1, 2, 3])
