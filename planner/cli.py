@@ -29,9 +29,11 @@ from typing import Any
 from planner import export
 from planner.errors import ConfigError, PlannerError, SolverError
 from planner.joint_paths import read_csv
-from planner.robot import find_config, load_robot
+from planner.result import Plan, Trajectory
+from planner.robot import Robot, find_config, load_robot
 from planner.solve import METHODS, PlanOptions, default_path
 from planner.solve import plan as make_plan
+from planner.verify import VerifyReport
 
 log = logging.getLogger(__name__)
 
@@ -325,7 +327,7 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
-def plan_options(args: argparse.Namespace) -> Any:
+def plan_options(args: argparse.Namespace) -> PlanOptions:
     """The planner's options from the arguments (only those given override its defaults)."""
     options = PlanOptions(method=args.method)
     if args.nodes is not None:
@@ -342,7 +344,7 @@ def plan_options(args: argparse.Namespace) -> Any:
     return options
 
 
-def write_outputs(plan: Any, traj: Any, args: argparse.Namespace, staging: Path,
+def write_outputs(plan: Plan, traj: Trajectory, args: argparse.Namespace, staging: Path,
                   joint_trajectory: Path | None) -> None:
     """Stage the CSV, the figures, the page and the joint trajectory (the report is last)."""
     export.write_trajectory_csv(traj, plan.robot, plan.path.unit, staging / export.TRAJECTORY_FILE)
@@ -358,7 +360,7 @@ def write_outputs(plan: Any, traj: Any, args: argparse.Namespace, staging: Path,
         export.write_joint_trajectory(traj, joint_trajectory)
 
 
-def _inputs(robot: Any) -> str:
+def _inputs(robot: Robot) -> str:
     """What drives the simulated arm: voltages, torques (joints without a drive), or both."""
     drives = {spec.drive is not None for spec in robot.joints}
     return {frozenset({True}): "voltages", frozenset({False}): "torques"}.get(
@@ -366,7 +368,7 @@ def _inputs(robot: Any) -> str:
     )
 
 
-def summary(plan: Any, files: list[Path], rate: float, rows: int, times: dict[str, float]) -> str:
+def summary(plan: Plan, files: list[Path], rate: float, rows: int, times: dict[str, float]) -> str:
     """The short text printed at the end of a run.
 
     Args:
@@ -442,7 +444,7 @@ def summary(plan: Any, files: list[Path], rate: float, rows: int, times: dict[st
     return "\n".join(lines)
 
 
-def _verification_text(verification: Any) -> str:
+def _verification_text(verification: VerifyReport | None) -> str:
     """One line about the independent verification (planner.verify.VerifyReport)."""
     if verification is None:
         return "not run"
@@ -537,7 +539,7 @@ def _check_output_size(t_f: float, rate: float) -> None:
         )
 
 
-def _serve(plan: Any, traj: Any, host: str) -> int:
+def _serve(plan: Plan, traj: Trajectory, host: str) -> int:
     """Serve the plan with meshcat and play it until Ctrl-C (SIGTERM ends it too)."""
     from planner import viewer
 
