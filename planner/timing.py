@@ -96,6 +96,21 @@ class Timing:
         d = self.derivatives(np.asarray(x, dtype=float), tau)
         return [np.asarray(d[r], dtype=float).ravel() / t_f**r for r in range(4)]
 
+    def fit(self, tau: np.ndarray, gamma: np.ndarray) -> np.ndarray:
+        """Parameters whose γ(τ) best fits samples γ (unit of γ) at τ, in least squares.
+
+        A warm start from a profile (e.g. the lower bound's γ(t), t scaled to τ). Every family
+        is affine in x, so the fit is linear: γ(τ; x) = γ(τ; 0) + A x, with A's columns the
+        responses to unit parameters. A family may override this with a cheaper form.
+        """
+        tau = np.asarray(tau, dtype=float)
+        zero = np.zeros(self.n_params)
+        base = np.asarray(self.derivatives(zero, tau)[0], dtype=float).ravel()
+        columns = [np.asarray(self.derivatives(e, tau)[0], dtype=float).ravel() - base
+                   for e in np.eye(self.n_params)]
+        x, *_ = np.linalg.lstsq(np.column_stack(columns), np.asarray(gamma) - base, rcond=None)
+        return x
+
 
 @dataclass
 class BSplineTiming(Timing):
