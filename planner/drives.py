@@ -113,6 +113,16 @@ class Drive:
             + self.back_emf_constant * self.motor_speed(qd)
         )
 
+    def power(self, qd: Any, torque: Any, torque_rate: Any) -> Any:
+        """Electrical power U I (W) the amplifier delivers (negative: the drive returns it).
+
+        Args:
+            qd: Joint speed q̇ (rad/s).
+            torque: Joint drive torque T_c (N m).
+            torque_rate: Its time derivative dT_c/dt (N m/s).
+        """
+        return self.voltage(qd, torque, torque_rate) * self.current(torque)
+
 
 def read_drive(section: dict[str, Any], where: str) -> Drive:
     """Build a Drive from its YAML section, checking every value and its unit.

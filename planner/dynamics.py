@@ -268,7 +268,7 @@ def evaluate(robot: Robot, v: dict[str, Any], gd: Any, gdd: Any, gddd: Any) -> d
         cur.append(d.current(T[j, :]))
         cur_d.append(d.current_rate(Td[j, :]))
         volt.append(d.voltage(qd[j, :], T[j, :], Td[j, :]))
-        power.append(volt[-1] * cur[-1])
+        power.append(d.power(qd[j, :], T[j, :], Td[j, :]))
         speed.append(d.motor_speed(qd[j, :]))
     out.update(current=cur, current_rate=cur_d, voltage=volt, power=power, motor_speed=speed)
     return out

@@ -274,10 +274,9 @@ class DrivePower(DriveLimit):
 
     def value(self, motion: Motion) -> Any:
         """U I (W): positive where the amplifier delivers power."""
-        i, d = self.index, self.drive
-        torque = motion["torque"][i, :]
-        return d.voltage(motion["qd"][i, :], torque, motion["torque_rate"][i, :]) * d.current(
-            torque
+        i = self.index
+        return self.drive.power(
+            motion["qd"][i, :], motion["torque"][i, :], motion["torque_rate"][i, :]
         )
 
     def relaxation(self) -> Relaxation:

@@ -182,7 +182,7 @@ class DirectModel:
 
         Returns:
             Arrays (K, nq): q, qd, qdd, qddd, torque, torque_rate, current, current_rate,
-            voltage, power (the last four NaN where a joint has no drive) and the joint path's
+            voltage (the last three NaN where a joint has no drive) and the joint path's
             γ-derivatives d1, d2, d3; (K,): gamma, gamma_d, tool_error (m), orientation_error
             (rad, 0 for position tasks), tool_speed (m/s); (K, 3): tool_v (m/s), tool_a
             (m/s²), tool_j (m/s³); and the path sample.
@@ -209,7 +209,7 @@ class DirectModel:
         torque += contact
         torque_rate += contact_rate
         out["torque"], out["torque_rate"] = torque, torque_rate
-        for key in ("current", "current_rate", "voltage", "power"):
+        for key in ("current", "current_rate", "voltage"):
             out[key] = np.full((K, nq), np.nan)
         for j, spec in enumerate(robot.joints):
             dr = spec.drive
@@ -218,7 +218,6 @@ class DirectModel:
             out["current"][:, j] = dr.current(torque[:, j])
             out["current_rate"][:, j] = dr.current_rate(torque_rate[:, j])
             out["voltage"][:, j] = dr.voltage(qd[:, j], torque[:, j], torque_rate[:, j])
-            out["power"][:, j] = out["voltage"][:, j] * out["current"][:, j]
         out["gamma"], out["gamma_d"] = g, gd
         out["tool_v"] = sample.dp * gd_
         out["tool_speed"] = np.linalg.norm(out["tool_v"], axis=1)
@@ -416,9 +415,9 @@ def motion(d: dict[str, np.ndarray]) -> Motion:
     return rows
 
 
-def _magnitude(lim: Limit, d: dict[str, np.ndarray]) -> np.ndarray:
-    """|value| of a limit at every instant of direct quantities d."""
-    return np.abs(np.asarray(lim.value(motion(d)), dtype=float)).ravel()
+def _magnitude(lim: Limit, m: Motion) -> np.ndarray:
+    """|value| of a limit at every instant of a motion."""
+    return np.abs(np.asarray(lim.value(m), dtype=float)).ravel()
 
 
 def _grid_peak_candidates(ratio: np.ndarray, within: float) -> np.ndarray:
@@ -481,7 +480,8 @@ def _locate_peaks(direct: DirectModel, t: np.ndarray, d: dict[str, np.ndarray],
         One located peak per candidate (its value never below the grid's at k).
     """
     cands: list[tuple[Limit, int]] = []
-    grid = [_magnitude(lim, d) for lim in limits]
+    m = motion(d)
+    grid = [_magnitude(lim, m) for lim in limits]
     for lim, mag in zip(limits, grid, strict=True):
         cands += [(lim, int(k)) for k in _grid_peak_candidates(mag / lim.bound, within)]
     if not cands:
@@ -496,7 +496,8 @@ def _locate_peaks(direct: DirectModel, t: np.ndarray, d: dict[str, np.ndarray],
     def values(sel: np.ndarray, x: np.ndarray) -> np.ndarray:
         """|value| of the selected candidates at their instants x; updates their best."""
         r = direct.evaluate(x, anchors=[starts[i] for i in sel])
-        mags = {lim: _magnitude(lim, r) for lim in {cands[i][0] for i in sel}}
+        m = motion(r)
+        mags = {lim: _magnitude(lim, m) for lim in {cands[i][0] for i in sel}}
         out = np.empty(sel.size)
         for m, i in enumerate(sel):
             out[m] = mags[cands[i][0]][m]
@@ -547,8 +548,9 @@ def _limit_peaks(direct: DirectModel, t: np.ndarray, d: dict[str, np.ndarray],
     pointwise = [lim for lim in limits if not lim.integral]
     located = [] if within is None else _locate_peaks(direct, t, d, pointwise, within)
     out = []
+    m = motion(d)
     for lim in limits:
-        vals = _magnitude(lim, d)
+        vals = _magnitude(lim, m)
         if lim.integral:
             out.append(LimitResult.of(lim, float(np.sqrt(np.trapezoid(vals**2, t) / plan.t_f))))
             continue
