@@ -21,7 +21,7 @@ B-splines (CasADi ``interpolant``), usable both numerically and inside a CasADi 
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
@@ -104,11 +104,13 @@ class PathDynamics:
         robot: The robot.
         joint_path: The joint path the tables were computed on.
         tables: See :func:`tabulate`.
+        cache: Functions built from the tables, kept with them (see planner.problem).
     """
 
     robot: Robot
     joint_path: Any
     tables: dict[str, np.ndarray]
+    cache: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self._names = JOINT_TABLES + SCALAR_TABLES

@@ -157,8 +157,78 @@ class Scales:
     lifted: np.ndarray
 
 
+def sample_functions(dynamics: PathDynamics) -> tuple[ca.Function, ca.Function]:
+    """The robot's ``drive_model`` and ``limits_at_sample`` on these tables, built once.
+
+    They depend only on the tables and the robot's limits, so every problem and every check
+    on the same path shares them (kept in ``dynamics.cache``).
+    """
+    cache = dynamics.cache
+    if "limits_at_sample" not in cache:
+        robot = dynamics.robot
+        model = drive_model(dynamics, pointwise_limits(robot), rms_limits(robot))
+        cache["drive_model"] = model
+        cache["limits_at_sample"] = limits_at_sample(dynamics, model)
+    return cache["drive_model"], cache["limits_at_sample"]
+
+
+#: Mapped copies of ``limits_at_sample`` kept per path (one per evaluated grid size).
+MAPPED_CACHE_SIZE = 32
+
+
+def _mapped(dynamics: PathDynamics, size: int) -> ca.Function:
+    """``limits_at_sample`` mapped over ``size`` samples, built once per size."""
+    maps = dynamics.cache.setdefault("mapped", {})
+    if size not in maps:
+        if len(maps) >= MAPPED_CACHE_SIZE:
+            maps.pop(next(iter(maps)))
+        maps[size] = sample_functions(dynamics)[1].map(size)
+    return maps[size]
+
+
 @dataclass
-class Problem:
+class SampledLimits:
+    """A timing family's limits on a path, evaluated numerically at any τ.
+
+    Attributes:
+        dynamics: The path dynamics.
+        timing: The γ(τ) family.
+        tau: The family's constraint samples in [0, 1].
+        limits: Pointwise limits (the rows of :meth:`at`).
+        rms: RMS limits.
+    """
+
+    dynamics: PathDynamics
+    timing: Timing
+    tau: np.ndarray
+    limits: list[Limit]
+    rms: list[Limit]
+
+    def at(self, x: np.ndarray, t_f: float, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Normalised pointwise limits (limits, K) and RMS integrands (rms, K) at τ.
+
+        Args:
+            x: Timing parameters.
+            t_f: Final time (s).
+            tau: Where (normalised time in [0, 1]).
+        """
+        d = self.timing.derivatives(x, tau)
+        g = np.clip(np.asarray(d[0], dtype=float).ravel(), 0.0, self.timing.gamma_end)
+        lim, sq = _mapped(self.dynamics, tau.size)(
+            g, *[np.asarray(d[r], dtype=float).ravel() for r in (1, 2, 3)], t_f
+        )
+        return np.array(lim).reshape(len(self.limits), tau.size), np.array(sq)
+
+
+def sampled_limits(dynamics: PathDynamics, timing: Timing, tau: np.ndarray) -> SampledLimits:
+    """The robot's limits on this path and family, to evaluate without building an NLP."""
+    robot = dynamics.robot
+    return SampledLimits(dynamics, timing, np.asarray(tau, dtype=float),
+                         pointwise_limits(robot), rms_limits(robot))
+
+
+@dataclass
+class Problem(SampledLimits):
     """A built minimum-time problem, ready for IPOPT.
 
     The unknowns are w = [x̂, t̂_f, Γ̂, E], all scaled (see :class:`Scales`): the timing
@@ -167,12 +237,7 @@ class Problem:
     constraint row and column sparse, so that CasADi's coloured Jacobian and Hessian cost
     grows linearly with the samples.
 
-    Attributes:
-        timing: The γ(τ) family.
-        dynamics: The path dynamics.
-        tau: Constraint samples in [0, 1].
-        limits: Pointwise limits (rows in sample-major order).
-        rms: RMS limits.
+    Attributes (besides :class:`SampledLimits`'):
         solver: The CasADi ``nlpsol`` (IPOPT).
         lbx, ubx: Bounds of the (scaled) unknowns.
         lbg, ubg: Bounds of the constraints.
@@ -184,11 +249,6 @@ class Problem:
         reporter: The IPOPT iteration callback, if progress is reported.
     """
 
-    timing: Timing
-    dynamics: PathDynamics
-    tau: np.ndarray
-    limits: list[Limit]
-    rms: list[Limit]
     solver: Any
     lbx: np.ndarray
     ubx: np.ndarray
@@ -320,9 +380,8 @@ def build_problem(
     x, tf = x_hat * scales.params, tf_hat * scales.t_f
     lifted = lifted_hat * ca.DM(scales.lifted)
     gam_k = ca.horzcat(*timing.derivatives(x, tau)).T  # (4, K), affine in x
-    model = drive_model(dynamics, limits, rms)
-    per_sample = limits_at_sample(dynamics, model)
-    mapped = per_sample.map(K)
+    model, per_sample = sample_functions(dynamics)
+    mapped = _mapped(dynamics, K)
     lim_vals, rms_vals = mapped(
         lifted[0, :], lifted[1, :], lifted[2, :], lifted[3, :], ca.repmat(tf, 1, K)
     )
@@ -331,8 +390,7 @@ def build_problem(
     # Γ̂ = B x / S (sample-major: the four derivatives of sample 0, then of sample 1, ...).
     rows.add(ca.vec(lifted_hat - gam_k / ca.DM(scales.lifted)), 0.0, 0.0,
              [("lifting", k) for k in range(K) for _ in range(4)])
-    tight = 1.0 - backoff
-    per_row = tight - (0.0 if tighten is None else np.asarray(tighten, dtype=float).T.ravel())
+    per_row = _limit_rows_bound(backoff, tighten)
     rows.add(ca.vec(lim_vals), -per_row, per_row,
              [(lim.name, k) for k in range(K) for lim in limits])
     if R:
@@ -344,8 +402,8 @@ def build_problem(
         rows.add(ca.mtimes(ca.DM(con.matrix), x_hat) + ca.DM(con.offset) / scales.params,
                  0.0, np.inf, [(con.name, i) for i in range(con.matrix.shape[0])])
     w = ca.vertcat(x_hat, tf_hat, ca.vec(lifted_hat), ca.vec(running))
-    rms_tight = tight - (np.zeros(R) if rms_tighten is None else np.asarray(rms_tighten))
-    lbx, ubx = _variable_bounds(timing, scales, K, R, t_f_bounds, rms_tight)
+    lbx, ubx = _variable_bounds(timing, scales, K, R, t_f_bounds,
+                                _rms_bound(backoff, rms_tighten, R))
     lbg, ubg = rows.bounds()
     opts: dict[str, Any] = {"print_time": False, "ipopt": dict(IPOPT_DEFAULTS)}
     if ipopt:
@@ -364,6 +422,17 @@ def build_problem(
         functions={"drive_model": model, "limits_at_sample": per_sample, "point": point},
         reporter=reporter,
     )
+
+
+def _limit_rows_bound(backoff: float, tighten: np.ndarray | None) -> np.ndarray | float:
+    """|limit / bound| <= this at each pointwise-limit row (sample-major; see build_problem)."""
+    extra = 0.0 if tighten is None else np.asarray(tighten, dtype=float).T.ravel()
+    return (1.0 - backoff) - extra
+
+
+def _rms_bound(backoff: float, rms_tighten: np.ndarray | None, R: int) -> np.ndarray:
+    """RMS current / its limit <= this, per RMS limit."""
+    return (1.0 - backoff) - (np.zeros(R) if rms_tighten is None else np.asarray(rms_tighten))
 
 
 def _variable_bounds(
@@ -403,3 +472,4 @@ def _point_function(
     w = ca.vertcat(x / scales.params, tf / scales.t_f, ca.vec(gam_k / ca.DM(scales.lifted)),
                    ca.vec(cum))
     return ca.Function("point", [x, tf], [w], ["x", "t_f"], ["w"])
+

@@ -25,7 +25,13 @@ from planner.joint_paths import JointSpacePath
 from planner.kinematics import IKOptions, solve_joint_path
 from planner.limits import ACTIVE_MARGIN, Dropped, check_at_rest
 from planner.paths import Path, make_path
-from planner.problem import Problem, build_problem, quadrature_weights
+from planner.problem import (
+    Problem,
+    SampledLimits,
+    build_problem,
+    quadrature_weights,
+    sampled_limits,
+)
 from planner.result import LimitResult, Plan
 from planner.robot import Robot
 from planner.timing import BSplineTiming, PaperTiming, Timing
@@ -47,8 +53,11 @@ DUAL_WARM_START = {
 WARM_IPOPT = {"bound_push": 1e-8, "bound_frac": 1e-8}
 #: IPOPT options of the refinement's warm-started solves: the start is the previous optimum
 #: (feasible, on its active bounds), which IPOPT's default bound push would move by 1 % of
-#: each variable's range; and an iteration cap, since a round that stalls is dropped anyway.
-REFINE_IPOPT = {"bound_push": 1e-8, "bound_frac": 1e-8, "max_iter": 300}
+#: each variable's range; an iteration cap, since a round that stalls is dropped anyway; and
+#: a barrier that starts small and only decreases: the adaptive rule would open it up again
+#: and walk the iterate away from the start (several times the iterations).
+REFINE_IPOPT = {"bound_push": 1e-8, "bound_frac": 1e-8, "max_iter": 300,
+                "mu_strategy": "monotone", "mu_init": 1e-4}
 #: A refinement round may take this many times the previous round's IPOPT time (at least
 #: ROUND_TIME_MIN_S): a warm start that the barrier throws far from the optimum can make
 #: every iteration slow (ill-conditioned KKT systems), and the round is dropped anyway.
@@ -190,16 +199,6 @@ def bspline_samples(timing: BSplineTiming, per_span: int) -> np.ndarray:
     return np.unique(np.clip(np.concatenate([*pts, [1.0]]), 0.0, 1.0))
 
 
-def _limits_at(problem: Problem, x: np.ndarray, t_f: float, tau: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """Normalised pointwise limits (limits, K) and RMS integrands (rms, K) at τ."""
-    d = problem.timing.derivatives(x, tau)
-    g = np.clip(np.asarray(d[0], dtype=float).ravel(), 0.0, problem.timing.gamma_end)
-    F = problem.functions["limits_at_sample"].map(tau.size)
-    lim, sq = F(g, *[np.asarray(d[r], dtype=float).ravel() for r in (1, 2, 3)], t_f)
-    return np.array(lim).reshape(len(problem.limits), tau.size), np.array(sq)
-
-
 #: Grid maxima within this (relative) of their bound are located in continuous time.
 PEAK_BAND = 1e-3
 #: Golden-section steps per located peak (the bracket shrinks by 0.618 each).
@@ -207,7 +206,7 @@ PEAK_STEPS = 40
 
 
 def locate_peaks(
-    problem: Problem, x: np.ndarray, t_f: float, tau: np.ndarray, lim: np.ndarray
+    problem: SampledLimits, x: np.ndarray, t_f: float, tau: np.ndarray, lim: np.ndarray
 ) -> np.ndarray:
     """τ of the true maxima of |limit| near each grid maximum close to (or over) its bound.
 
@@ -227,7 +226,7 @@ def locate_peaks(
     for _ in range(PEAK_STEPS):
         m1, m2 = hi - r * (hi - lo), lo + r * (hi - lo)
         both = np.concatenate([m1, m2])
-        vals, _ = _limits_at(problem, x, t_f, both)
+        vals, _ = problem.at(x, t_f, both)
         f1 = np.abs(vals[rows, np.arange(rows.size)])
         f2 = np.abs(vals[rows, rows.size + np.arange(rows.size)])
         left = f1 >= f2
@@ -237,7 +236,7 @@ def locate_peaks(
 
 
 def dense_check(
-    problem: Problem, x: np.ndarray, t_f: float, factor: int
+    problem: SampledLimits, x: np.ndarray, t_f: float, factor: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every limit on a grid `factor` times denser than the problem's samples, plus its peaks.
 
@@ -249,12 +248,12 @@ def dense_check(
     """
     tau = np.linspace(0.0, 1.0, factor * (problem.tau.size - 1) + 1)
     tau = np.unique(np.concatenate([tau, problem.tau]))
-    lim, sq = _limits_at(problem, x, t_f, tau)
+    lim, sq = problem.at(x, t_f, tau)
     rms = sq @ quadrature_weights(tau) if sq.size else np.zeros(0)
     peaks = locate_peaks(problem, x, t_f, tau, lim)
     if peaks.size:
         tau = np.unique(np.concatenate([tau, peaks]))
-        lim, _ = _limits_at(problem, x, t_f, tau)
+        lim, _ = problem.at(x, t_f, tau)
     return tau, lim, rms
 
 
@@ -432,12 +431,12 @@ def initial_time(dyn: PathDynamics, timing: BSplineTiming, x: np.ndarray) -> flo
     the limits' static parts (friction, gravity) do not shrink, so t_f grows until the
     worst normalised limit on a sample grid is below 0.9.
     """
-    tau = np.linspace(0.0, 1.0, 400)
-    probe = build_problem(dyn, timing, tau)
+    probe = sampled_limits(dyn, timing, np.linspace(0.0, 1.0, 400))
     steps, growth = 60, 1.5
     t_f = 1.0
     for _ in range(steps):
-        _, lim, rms = dense_check(probe, x, t_f, 1)
+        lim, sq = probe.at(x, t_f, probe.tau)
+        rms = sq @ quadrature_weights(probe.tau) if sq.size else np.zeros(0)
         worst = max(float(np.max(np.abs(lim))), float(np.sqrt(np.max(rms, initial=0.0))))
         if worst < 0.9:
             return t_f

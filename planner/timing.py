@@ -128,6 +128,7 @@ class BSplineTiming(Timing):
     degree: int = 5
     knots: np.ndarray | None = field(default=None, repr=False)
     name: str = "bspline"
+    _spline_memo: tuple | None = field(default=None, init=False, repr=False, compare=False)
     retry_hint: ClassVar[str] = (
         "more PlanOptions.bspline.control_points or PlanOptions.bspline.max_control_points"
     )
@@ -193,18 +194,43 @@ class BSplineTiming(Timing):
         """
         c = self.full(x)
         tau = np.asarray(tau, dtype=float)
+        if not isinstance(c, (ca.SX, ca.MX)):
+            return self._numeric_derivatives(c, tau)
         late = (tau >= 0.5)[:, None]
-        symbolic = isinstance(c, (ca.SX, ca.MX))
-        out = [ca.mtimes(self.sparse_basis(tau, 0), c) if symbolic else self.basis(tau, 0) @ c]
+        out = [ca.mtimes(self.sparse_basis(tau, 0), c)]
         for r in range(1, 4):
             B = self.basis(tau, r)
             early_rows, late_rows = np.where(late, 0.0, B), np.where(late, B, 0.0)
-            if symbolic:
-                out.append(ca.mtimes(_sparse_dm(early_rows), c)
-                           + ca.mtimes(_sparse_dm(late_rows), c - self.gamma_end))
-            else:
-                out.append(early_rows @ c + late_rows @ (c - self.gamma_end))
+            out.append(ca.mtimes(_sparse_dm(early_rows), c)
+                       + ca.mtimes(_sparse_dm(late_rows), c - self.gamma_end))
         return out
+
+    def _numeric_derivatives(self, c: np.ndarray, tau: np.ndarray) -> list[np.ndarray]:
+        """:meth:`derivatives` for numbers: the splines themselves, not their basis matrices.
+
+        The same end-relative control points (so γ̇, γ̈, γ⃛ vanish exactly at the ends), at
+        O(K) cost instead of the basis matrices' O(K n_ctrl).
+        """
+        tau = np.clip(tau, 0.0, 1.0)
+        late = tau >= 0.5
+        early, later = self._splines(c)
+        out = [np.nan_to_num(early[0](tau))]
+        for r in range(1, 4):
+            out.append(np.nan_to_num(np.where(late, later[r](tau), early[r](tau))))
+        return out
+
+    def _splines(self, c: np.ndarray) -> tuple[list[BSpline], list[BSpline]]:
+        """γ and its derivatives as splines, of c and of c − γ_f.
+
+        The last c's splines are kept: a check evaluates one solution at many τ.
+        """
+        key = c.tobytes()
+        if self._spline_memo is None or self._spline_memo[0] != key:
+            early = BSpline(self.knots, c, self.degree, extrapolate=False)
+            later = BSpline(self.knots, c - self.gamma_end, self.degree, extrapolate=False)
+            self._spline_memo = (key, [early.derivative(r) if r else early for r in range(4)],
+                                 [later.derivative(r) if r else later for r in range(4)])
+        return self._spline_memo[1], self._spline_memo[2]
 
     def monotonicity(self) -> tuple[np.ndarray, np.ndarray]:
         """(D, b) with D x + b = the differences c_{i+1} − c_i of all control points (>= 0).
