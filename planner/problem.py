@@ -2,9 +2,10 @@
 
 The problem is built separately from solving it (planner.solve). Its unknowns are the timing
 parameters x and t_f; its constraints, at each sample τ_k, every pointwise limit normalised to
-|value / bound| <= 1, plus the RMS currents (a quadrature of I² over τ, since
-(1/t_f) ∫ I² dt = ∫₀¹ I² dτ) and the family's own conditions (monotone control points for
-the B-spline; γ >= 0, γ̇ >= 0 at the samples, Table 1, as bounds).
+|value / bound| <= 1 (or, warm-started, those near their bounds: ``keep``), plus the RMS
+currents (a quadrature of I² over τ, since (1/t_f) ∫ I² dt = ∫₀¹ I² dτ) and the family's own
+conditions (monotone control points for the B-spline; γ >= 0, γ̇ >= 0 at the samples,
+Table 1, as bounds).
 
 Everything is a named CasADi Function with exact derivatives; the per-sample model is one
 SX function mapped over the samples, so that size and build time grow linearly with them.
@@ -247,6 +248,7 @@ class Problem(SampledLimits):
         functions: The named CasADi functions (``drive_model``, ``limits_at_sample``,
             ``point``).
         reporter: The IPOPT iteration callback, if progress is reported.
+        keep: The pointwise-limit rows imposed, (limits, K) booleans, or None for all.
     """
 
     solver: Any
@@ -259,6 +261,7 @@ class Problem(SampledLimits):
     scales: Scales
     functions: dict[str, ca.Function] = field(default_factory=dict)
     reporter: Any = None
+    keep: np.ndarray | None = None
 
     @property
     def n_params(self) -> int:
@@ -344,6 +347,7 @@ def build_problem(
     t_ref: float | None = None,
     tighten: np.ndarray | None = None,
     rms_tighten: np.ndarray | None = None,
+    keep: np.ndarray | None = None,
 ) -> Problem:
     """Build the NLP for a timing family and a set of constraint samples.
 
@@ -363,6 +367,8 @@ def build_problem(
             nearest sample is held that much lower instead of adding a sample next to it.
         rms_tighten: Extra relative tightening per RMS limit, (rms,): where the samples'
             trapezoid sum underestimates the RMS current, its bound is lowered that much.
+        keep: Which pointwise-limit rows to impose, (limits, K) booleans (default all): a
+            warm-started problem leaves out the rows far from their bounds.
 
     Returns:
         The problem.
@@ -390,9 +396,12 @@ def build_problem(
     # Γ̂ = B x / S (sample-major: the four derivatives of sample 0, then of sample 1, ...).
     rows.add(ca.vec(lifted_hat - gam_k / ca.DM(scales.lifted)), 0.0, 0.0,
              [("lifting", k) for k in range(K) for _ in range(4)])
-    per_row = _limit_rows_bound(backoff, tighten)
-    rows.add(ca.vec(lim_vals), -per_row, per_row,
-             [(lim.name, k) for k in range(K) for lim in limits])
+    per_row = np.broadcast_to(_limit_rows_bound(backoff, tighten), (len(limits) * K,))
+    kept = np.flatnonzero(np.ones((len(limits), K), bool).T.ravel() if keep is None
+                          else np.asarray(keep, bool).T.ravel())
+    names = [(lim.name, k) for k in range(K) for lim in limits]
+    rows.add(ca.vec(lim_vals)[kept.tolist()], -per_row[kept], per_row[kept],
+             [names[i] for i in kept])
     if R:
         # Running trapezoid sum E_k = E_{k-1} + w_k I_k²/Ī²; E_K <= 1 is the RMS limit.
         prev = ca.horzcat(ca.MX.zeros(R, 1), running[:, :-1])
@@ -420,7 +429,7 @@ def build_problem(
         lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, labels=rows.labels,
         build_time_s=time.perf_counter() - start, scales=scales,
         functions={"drive_model": model, "limits_at_sample": per_sample, "point": point},
-        reporter=reporter,
+        reporter=reporter, keep=None if keep is None else np.asarray(keep, bool),
     )
 
 

@@ -13,7 +13,7 @@ import itertools
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -348,13 +348,70 @@ def _solve(
     tighten: np.ndarray | None = None,
     duals: _Solved | None = None,
     rms_tighten: np.ndarray | None = None,
+    screen: bool = False,
 ) -> _Solved:
     """Build and solve one problem; raise SolverError if IPOPT does not converge.
 
     ``ipopt`` options go under the user's (PlanOptions.ipopt wins). ``duals``, a solution of
-    a problem with the same rows and unknowns (only bounds changed), starts IPOPT from its
+    a problem with the same samples and unknowns (only bounds changed), starts IPOPT from its
     primal-dual point near the end of the barrier path (DUAL_WARM_START).
+
+    With ``screen``, only the limit rows near their bounds at the start are imposed (SCREEN;
+    with ``duals``, also every row its problem imposed). A solution that exceeds a row left
+    out is solved again, warm, with the rows near their bounds there added, so the solution
+    returned meets every limit at every sample.
     """
+    keep = None if duals is None else duals.problem.keep
+    if screen and (duals is None or keep is not None):
+        probe = sampled_limits(dyn, timing, tau)
+        keep = _screen(probe, x0, t_f0) | (False if keep is None else keep)
+    args = (dyn, timing, tau, opts, progress, backoff, ipopt, tighten, rms_tighten)
+    solved = _solve_rows(*args, x0, t_f0, duals, keep)
+    spent = {"iterations": 0, "build": 0.0, "solve": 0.0}
+    for _ in range(SCREEN_ROUNDS):
+        if solved.problem.keep is None:
+            break
+        lim, _ = solved.problem.at(solved.x, solved.t_f, tau)
+        bound = np.broadcast_to(_limit_bound(backoff, tighten), lim.shape)
+        if not np.any(~solved.problem.keep & (np.abs(lim) > bound)):
+            break
+        spent["iterations"] += solved.iterations
+        spent["build"] += solved.build_time_s
+        spent["solve"] += solved.solve_time_s
+        keep = solved.problem.keep | _screen(solved.problem, solved.x, solved.t_f)
+        solved = _solve_rows(*args, solved.x, solved.t_f, solved, keep)
+    else:
+        solved = _solve_rows(*args, solved.x, solved.t_f, None, None)
+    return replace(solved, iterations=solved.iterations + spent["iterations"],
+                   build_time_s=solved.build_time_s + spent["build"],
+                   solve_time_s=solved.solve_time_s + spent["solve"])
+
+
+#: Re-solves that add screened-out rows a solution exceeds, before imposing every row.
+SCREEN_ROUNDS = 4
+
+
+def _limit_bound(backoff: float, tighten: np.ndarray | None) -> np.ndarray | float:
+    """|limit / bound| <= this per limit and sample (as build_problem imposes it)."""
+    return (1.0 - backoff) - (0.0 if tighten is None else np.asarray(tighten, dtype=float))
+
+
+def _solve_rows(
+    dyn: PathDynamics,
+    timing: Timing,
+    tau: np.ndarray,
+    opts: PlanOptions,
+    progress: Progress | None,
+    backoff: float,
+    ipopt: dict[str, Any] | None,
+    tighten: np.ndarray | None,
+    rms_tighten: np.ndarray | None,
+    x0: np.ndarray,
+    t_f0: float,
+    duals: _Solved | None,
+    keep: np.ndarray | None,
+) -> _Solved:
+    """One build and IPOPT solve of the problem with these limit rows (see :func:`_solve`)."""
     report = None if progress is None else (lambda info: progress("solve", info))
     ipopt = {**(ipopt or {}), **(DUAL_WARM_START if duals is not None else {}), **opts.ipopt}
     bad_keys = [k for k in ipopt if not isinstance(k, str)]
@@ -369,7 +426,7 @@ def _solve(
     try:
         problem = build_problem(
             dyn, timing, tau, ipopt=ipopt, t_f_bounds=t_f_bounds, report=report, backoff=backoff,
-            t_ref=float(t_f0), tighten=tighten, rms_tighten=rms_tighten,
+            t_ref=float(t_f0), tighten=tighten, rms_tighten=rms_tighten, keep=keep,
         )
     except RuntimeError as exc:
         text = str(exc)
@@ -387,7 +444,7 @@ def _solve(
         ) from exc
     args: dict[str, Any] = {"x0": problem.initial_point(x0, t_f0)}
     if duals is not None:
-        args.update(x0=duals.w, lam_g0=duals.lam_g, lam_x0=duals.lam_x)
+        args.update(x0=duals.w, lam_g0=_rows_duals(duals, problem), lam_x0=duals.lam_x)
     start = time.perf_counter()
     try:
         sol = problem.solver(
@@ -422,6 +479,44 @@ def _solve(
     return _Solved(x, t_f, status, int(stats.get("iter_count", 0)), problem.build_time_s,
                    solve_time, problem, np.array(sol["lam_g"]).ravel(),
                    np.array(sol["lam_x"]).ravel(), w)
+
+
+#: A warm-started problem keeps a limit's row at a sample only where the limit reaches this
+#: share of its bound at the start, at that sample, its neighbours or the midpoints between
+#: (most rows are far from their bounds, and each costs IPOPT a slack and a KKT row). Every
+#: solution is still checked on all limits, and a re-solve adds back what it needs.
+SCREEN = 0.5
+
+
+def _screen(probe: SampledLimits, x: np.ndarray, t_f: float) -> np.ndarray:
+    """Limit rows (limits, K) to keep for a start (x, t_f s): those near their bound (SCREEN)."""
+    tau = probe.tau
+    mid = 0.5 * (tau[:-1] + tau[1:])
+    lim, _ = probe.at(x, t_f, np.concatenate([tau, mid]))
+    a = np.abs(lim[:, : tau.size])
+    m = np.abs(lim[:, tau.size :])
+    near = a.copy()
+    near[:, :-1] = np.maximum(near[:, :-1], m)
+    near[:, 1:] = np.maximum(near[:, 1:], m)
+    near[:, :-1] = np.maximum(near[:, :-1], a[:, 1:])
+    near[:, 1:] = np.maximum(near[:, 1:], a[:, :-1])
+    return near >= SCREEN
+
+
+def _rows_duals(old: _Solved, new: Problem) -> np.ndarray:
+    """The old solution's constraint multipliers in the new problem's rows (same samples).
+
+    Limit rows the new problem adds (screened out before, so not active) start at 0.
+    """
+    if old.problem.keep is None or np.array_equal(old.problem.keep, new.keep):
+        return old.lam_g
+    K, L = new.tau.size, len(new.limits)
+    full = np.zeros(L * K)
+    old_rows = np.flatnonzero(old.problem.keep.T.ravel())
+    new_rows = np.flatnonzero(new.keep.T.ravel())
+    n_old = old_rows.size
+    full[old_rows] = old.lam_g[4 * K : 4 * K + n_old]
+    return np.concatenate([old.lam_g[: 4 * K], full[new_rows], old.lam_g[4 * K + n_old :]])
 
 
 def initial_time(dyn: PathDynamics, timing: BSplineTiming, x: np.ndarray) -> float:
@@ -521,7 +616,8 @@ def _check_and_fix(
         same = samples is problem.tau  # only bounds change: the duals carry over
         solved = _solve(dyn, problem.timing, samples, solved.x, solved.t_f, opts, progress,
                         backoff, ipopt=WARM_IPOPT, tighten=tighten,
-                        duals=solved if same else None, rms_tighten=rms_tighten)
+                        duals=solved if same else None, rms_tighten=rms_tighten,
+                        screen=problem.keep is not None)
         totals["iterations"] += solved.iterations
         totals["build"] += solved.build_time_s
         totals["solve"] += solved.solve_time_s
@@ -616,7 +712,8 @@ def _refine(
     while True:
         tau = bspline_samples(timing, opts.bspline.samples_per_span)
         try:
-            solved = _solve(dyn, timing, tau, x, t_f, opts, progress, ipopt=ipopt)
+            solved = _solve(dyn, timing, tau, x, t_f, opts, progress, ipopt=ipopt,
+                            screen=bool(solutions))
         except SolverError as exc:
             if not solutions:
                 raise
