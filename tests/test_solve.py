@@ -359,3 +359,36 @@ def test_a_plan_failing_verification_gives_way_to_a_slower_verified_one(
     assert result.t_f == seen[1]
     assert result.verification.ok
     assert any("kept a slower one" in w for w in result.warnings), result.warnings
+
+
+# --- screened limit rows ----------------------------------------------------------------------
+
+
+def test_a_screened_solve_meets_every_limit_and_matches_the_full_one(scara_dyn):
+    # From the slowed start almost every row is far from its bound and is screened out, while
+    # the optimum rides several limits: the screened solve must find and add the rows it
+    # exceeds, and end where imposing every row ends.
+    from planner.limits import pointwise_limits
+    from planner.solve import _screen, _solve, bspline_samples, initial_time
+    from planner.timing import BSplineTiming
+
+    timing = BSplineTiming(scara_dyn.gamma_end, 16, 5)
+    x0 = timing.initial_guess()
+    t_f0 = initial_time(scara_dyn, timing, x0)
+    tau = bspline_samples(timing, 4)
+    opts = PlanOptions()
+    full = _solve(scara_dyn, timing, tau, x0, t_f0, opts, None)
+    screened = _solve(scara_dyn, timing, tau, x0, t_f0, opts, None, screen=True)
+    start, _ = screened.problem.at(x0, t_f0, tau)
+    assert (np.abs(start) < 0.5).mean() > 0.5  # the start's screen leaves most rows out
+    kept = screened.problem.keep
+    assert kept is not None and not kept.all()
+    first = _screen(screened.problem, x0, t_f0)
+    assert (kept & ~first).any()  # rows were added after the first solve exceeded them
+    lim, _ = screened.problem.at(screened.x, screened.t_f, tau)
+    assert np.abs(lim).max() <= 1.0 + 1e-7
+    assert screened.t_f == pytest.approx(full.t_f, rel=1e-6)
+    assert screened.problem.n_constraints < full.problem.n_constraints
+    active = np.abs(lim) > 1.0 - 1e-4
+    assert active.any() and kept[active].all()  # every active row is imposed
+    assert len(screened.problem.limits) == len(pointwise_limits(scara_dyn.robot))

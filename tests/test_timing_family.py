@@ -32,3 +32,33 @@ def test_bspline_fit_agrees_with_the_generic_affine_fit() -> None:
     generic = np.ravel(family.derivatives(Timing.fit(family, TAU, target), TAU)[0])
     np.testing.assert_allclose(own, generic, rtol=0, atol=1e-9 * GAMMA_END)
     assert np.abs(own - target).max() < 1e-3 * GAMMA_END  # and it is a close fit
+
+
+def test_bspline_numeric_derivatives_agree_with_the_symbolic_basis_and_vanish_at_rest() -> None:
+    # Two computations of γ, γ_τ, γ_ττ, γ_τττ: the splines themselves (numbers in) and the
+    # basis matrices CasADi multiplies (symbols in), on graded knots; plus central differences.
+    import casadi as ca
+
+    knots = np.concatenate([np.zeros(5), np.sort(np.r_[0.0, 1.0, np.linspace(0, 1, 9)[1:-1] ** 2,
+                                                       0.33]), np.ones(5)])
+    family = BSplineTiming(GAMMA_END, knots.size - 6, 5, knots)
+    rng = np.random.default_rng(7)
+    x = np.sort(rng.uniform(0.0, GAMMA_END, family.n_params))
+    tau = np.r_[0.0, 1.0, 0.5, rng.uniform(0.0, 1.0, 200)]
+    numeric = family.derivatives(x, tau)
+    sym = ca.SX.sym("x", family.n_params)
+    f = ca.Function("d", [sym], family.derivatives(sym, tau))
+    for r, (a, b) in enumerate(zip(numeric, f(x), strict=True)):
+        b = np.ravel(np.array(b))
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-10 * max(1.0, np.abs(b).max()),
+                                   err_msg=f"derivative {r}")
+    h = 1e-5
+    inner = tau[3:][(tau[3:] > 2 * h) & (tau[3:] < 1 - 2 * h)]
+    for r in range(3):
+        up, down = family.derivatives(x, inner + h)[r], family.derivatives(x, inner - h)[r]
+        fd = (up - down) / (2 * h)
+        exact = family.derivatives(x, inner)[r + 1]
+        np.testing.assert_allclose(fd, exact, rtol=0, atol=1e-5 * np.abs(exact).max())
+    for r in range(1, 4):  # at rest at both ends, to the last bit
+        assert numeric[r][0] == 0.0 and numeric[r][1] == 0.0
+    assert numeric[0][0] == 0.0 and numeric[0][1] == GAMMA_END
