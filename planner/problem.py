@@ -22,7 +22,7 @@ import numpy as np
 
 from planner.dynamics import PathDynamics, evaluate
 from planner.limits import Limit, pointwise_limits, rms_limits
-from planner.timing import Timing
+from planner.timing import Timing, sparse_dm
 
 
 def drive_model(dynamics: PathDynamics, limits: list[Limit], rms: list[Limit]) -> ca.Function:
@@ -408,7 +408,7 @@ def build_problem(
         rows.add(ca.vec(running - prev - rms_vals * ca.repmat(ca.DM(w_quad).T, R, 1)), 0.0, 0.0,
                  [(lim.name + " quadrature", k) for k in range(K) for lim in rms])
     for con in timing.constraints():
-        rows.add(ca.mtimes(ca.DM(con.matrix), x_hat) + ca.DM(con.offset) / scales.params,
+        rows.add(ca.mtimes(sparse_dm(con.matrix), x_hat) + ca.DM(con.offset) / scales.params,
                  0.0, np.inf, [(con.name, i) for i in range(con.matrix.shape[0])])
     w = ca.vertcat(x_hat, tf_hat, ca.vec(lifted_hat), ca.vec(running))
     lbx, ubx = _variable_bounds(timing, scales, K, R, t_f_bounds,

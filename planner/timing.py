@@ -26,11 +26,13 @@ from planner.errors import ConfigError
 FIXED_END = 4  # control points fixed at each end: γ and its first three derivatives
 
 
-def _sparse_dm(a: np.ndarray) -> ca.DM:
+def sparse_dm(a: np.ndarray) -> ca.DM:
     """A CasADi sparse matrix holding the non-zeros of a dense numpy array."""
     sp = csc_matrix(np.where(np.abs(a) > 0.0, a, 0.0))
     sp.eliminate_zeros()
-    return ca.DM(ca.Sparsity(sp.shape[0], sp.shape[1], sp.indptr, sp.indices), sp.data)
+    # Lists, not arrays: SWIG converts a numpy index array element by element (40x slower).
+    pattern = ca.Sparsity(sp.shape[0], sp.shape[1], sp.indptr.tolist(), sp.indices.tolist())
+    return ca.DM(pattern, sp.data.tolist())
 
 
 @dataclass(frozen=True)
@@ -181,7 +183,7 @@ class BSplineTiming(Timing):
 
     def sparse_basis(self, tau: np.ndarray, order: int) -> ca.DM:
         """The basis matrix as a CasADi sparse matrix."""
-        return _sparse_dm(self.basis(tau, order))
+        return sparse_dm(self.basis(tau, order))
 
     def derivatives(self, x: Any, tau: np.ndarray) -> list[Any]:
         """γ, γ_τ, γ_ττ, γ_τττ at τ.
@@ -201,8 +203,8 @@ class BSplineTiming(Timing):
         for r in range(1, 4):
             B = self.basis(tau, r)
             early_rows, late_rows = np.where(late, 0.0, B), np.where(late, B, 0.0)
-            out.append(ca.mtimes(_sparse_dm(early_rows), c)
-                       + ca.mtimes(_sparse_dm(late_rows), c - self.gamma_end))
+            out.append(ca.mtimes(sparse_dm(early_rows), c)
+                       + ca.mtimes(sparse_dm(late_rows), c - self.gamma_end))
         return out
 
     def _numeric_derivatives(self, c: np.ndarray, tau: np.ndarray) -> list[np.ndarray]:
