@@ -83,7 +83,8 @@ class BSplineOptions:
 
     Attributes:
         control_points: Initial B-spline control points.
-        max_control_points: Refinement stops before exceeding this.
+        max_control_points: Refinement adds knots up to this many control points (the widest
+            chosen spans first when not all fit).
         degree: B-spline degree (>= 5).
         samples_per_span: Constraint samples per B-spline knot span (the dense check adds
             samples where the limits peak between them).
@@ -240,14 +241,21 @@ def dense_check(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every limit on a grid `factor` times denser than the problem's samples, plus its peaks.
 
-    The grid's maxima near their bounds are located in continuous time (locate_peaks) and
-    their τ added to the grid, so a limit exceeded only between grid points is seen.
+    Each interval between samples is divided into `factor` equal parts, so the grid is dense
+    where the samples are (short knot spans, where a long move's rest-to-rest phases are),
+    not only on average; a uniform grid of as many points covers the long spans. The grid's
+    maxima near their bounds are located in continuous time
+    (locate_peaks) and their τ added to the grid, so a limit exceeded only between grid points
+    is seen.
 
     Returns:
         (τ grid, normalised pointwise values (limits, K), RMS ratios (rms,)).
     """
-    tau = np.linspace(0.0, 1.0, factor * (problem.tau.size - 1) + 1)
-    tau = np.unique(np.concatenate([tau, problem.tau]))
+    samples = np.unique(np.concatenate([[0.0, 1.0], problem.tau]))
+    parts = np.arange(factor) / factor
+    tau = (samples[:-1, None] + np.diff(samples)[:, None] * parts[None, :]).ravel()
+    uniform = np.linspace(0.0, 1.0, factor * (samples.size - 1) + 1)
+    tau = np.unique(np.concatenate([tau, samples, uniform]))
     lim, sq = problem.at(x, t_f, tau)
     rms = sq @ quadrature_weights(tau) if sq.size else np.zeros(0)
     peaks = locate_peaks(problem, x, t_f, tau, lim)
@@ -681,6 +689,21 @@ def refinement_knots(
     return 0.5 * (br[idx] + br[idx + 1]) if idx.size else np.zeros(0)
 
 
+def _widest_spans(timing: BSplineTiming, new: np.ndarray, room: int) -> np.ndarray:
+    """The new knots that fit in ``room`` more control points: those splitting the widest spans.
+
+    A smooth timing loses time near a switch in proportion to the local knot spacing, so when
+    not every chosen span can be split, the widest ones go first.
+    """
+    if new.size <= room:
+        return new
+    if room <= 0:
+        return np.zeros(0)
+    br = timing.breakpoints()
+    width = np.diff(br)[np.clip(np.searchsorted(br, new) - 1, 0, br.size - 2)]
+    return np.sort(new[np.argsort(-width, kind="stable")[:room]])
+
+
 def _with_knots(timing: BSplineTiming, new: np.ndarray) -> BSplineTiming:
     """The family with these interior knots inserted."""
     k = timing.degree
@@ -695,9 +718,10 @@ def _refine(
 ) -> tuple[list[_Solved], list[dict[str, Any]], dict[str, float]]:
     """Solve, split the spans where resolution pays, re-solve warm; every solution kept.
 
-    Stops when t_f improves by less than refine_tolerance, the next family would exceed
-    max_control_points, or a round fails or overruns its time budget (ROUND_TIME_FACTOR; the
-    failure is added to ``warnings``; the rounds before it stand).
+    Stops when t_f improves by less than refine_tolerance, the family has max_control_points
+    (the last round splits the widest chosen spans that fit), or a round fails or overruns
+    its time budget (ROUND_TIME_FACTOR; the failure is added to ``warnings``; the rounds
+    before it stand).
 
     Returns:
         The solutions (in order), the history rows, and totals (iterations, build, solve).
@@ -735,7 +759,8 @@ def _refine(
         if (best - solved.t_f) / solved.t_f < opts.bspline.refine_tolerance:
             break
         new = refinement_knots(timing, solved, profile, opts.check_factor)
-        if new.size == 0 or timing.n_ctrl + new.size > opts.bspline.max_control_points:
+        new = _widest_spans(timing, new, opts.bspline.max_control_points - timing.n_ctrl)
+        if new.size == 0:
             break
         finer = _with_knots(timing, new)
         x, t_f = timing.transfer(solved.x, finer), solved.t_f

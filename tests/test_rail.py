@@ -34,6 +34,9 @@ def test_rail_plan_within_target_of_ruckig(tmp_path, d, v, a, j) -> None:
     plan = planner.plan(robot, options=planner.PlanOptions(simulate=False))
     exact = ruckig_duration(d, v, a, j)
     assert plan.verification.ok
+    # The dense check sees what the independent verification sees: no candidate that passed
+    # it was refused (its grid is dense in the short knot spans at the ends of a long move).
+    assert not [w for w in plan.warnings if "verification failed" in w], plan.warnings
     assert plan.t_f >= exact * (1 - 1e-9)  # nothing beats the exact optimum
     assert plan.t_f / exact - 1 <= RAIL_GAP
     assert plan.lower_bound <= exact * (1 + 1e-9)
