@@ -173,6 +173,85 @@ def sample_functions(dynamics: PathDynamics) -> tuple[ca.Function, ca.Function]:
     return cache["drive_model"], cache["limits_at_sample"]
 
 
+def sample_derivatives(dynamics: PathDynamics) -> dict[str, ca.Function]:
+    """Per-sample values and exact first and second derivatives, as pure SX functions.
+
+    With z = (γ, γ_τ, γ_ττ, γ_τττ, t_f) at one sample and φ = (limits, RMS integrands) there,
+    the tables enter through their value and first two γ-derivatives (T, T', T''), so
+    φ(z) is written on the local expansion T + T' δ + T'' δ²/2 and differentiated at δ = 0:
+    exact to second order, and free of the interpolant, so each function is one short SX
+    program. Built once per path (``dynamics.cache``).
+
+    Returns:
+        ``tables_at(gamma) -> (T, dT, ddT)`` (MX, the interpolant and its derivatives);
+        ``phi(T, dT, ddT, g1, g2, g3, t_f) -> (phi, jac)`` with jac = dφ/dz, (L+R) × 5;
+        ``phi_hessian(T, dT, ddT, g1, g2, g3, t_f, nu) -> hess``, d²(νᵀφ)/dz², 5 × 5.
+    """
+    cache = dynamics.cache
+    if "phi" in cache:
+        return {k: cache[k] for k in ("tables_at", "phi", "phi_hessian")}
+    model, _ = sample_functions(dynamics)
+    width = dynamics.width
+    gam = ca.MX.sym("gamma")
+    t0 = dynamics.interpolant(gam)
+    t1 = ca.jacobian(t0, gam)
+    t2 = ca.jacobian(t1, gam)
+    cache["tables_at"] = ca.Function("tables_at", [gam], [t0, t1, t2], ["gamma"],
+                                     ["tables", "d_tables", "dd_tables"])
+    T = [ca.SX.sym(n, width) for n in ("tables", "d_tables", "dd_tables")]
+    delta, g1, g2, g3, tf = (ca.SX.sym(n) for n in ("delta", "g1", "g2", "g3", "t_f"))
+    lim, sq = model(T[0] + T[1] * delta + T[2] * (delta**2 / 2), g1, g2, g3, tf)
+    phi = ca.vertcat(lim, sq)
+    z = ca.vertcat(delta, g1, g2, g3, tf)
+    nu = ca.SX.sym("nu", phi.numel())
+    jac = ca.jacobian(phi, z)
+    hess = ca.hessian(ca.dot(nu, phi), z)[0]
+    phi, jac, hess = (ca.substitute(e, delta, 0.0) for e in (phi, jac, hess))
+    names = ["tables", "d_tables", "dd_tables", "gamma_tau", "gamma_tautau", "gamma_taututau",
+             "t_f"]
+    cache["phi"] = ca.Function("phi", [*T, g1, g2, g3, tf], [phi, ca.densify(jac)], names,
+                               ["phi", "jac"])
+    cache["phi_hessian"] = ca.Function("phi_hessian", [*T, g1, g2, g3, tf, nu],
+                                       [ca.densify(hess)], [*names, "nu"], ["hess"])
+    return {k: cache[k] for k in ("tables_at", "phi", "phi_hessian")}
+
+
+def _block_jacobian(jm: ca.MX, K: int, m: int) -> ca.MX:
+    """dφ/dz_all as a sparse MX from the per-sample blocks ``jm`` ((m, 5K), horzcat).
+
+    z_all = [γ-derivatives of every sample (4K, sample-major), t_f]; φ stacked per sample.
+    """
+    lifted_cols = [5 * k + r for k in range(K) for r in range(4)]
+    tf_cols = [5 * k + 4 for k in range(K)]
+    colind, rows = [0], []
+    for k in range(K):
+        for _ in range(4):
+            rows.extend(range(k * m, (k + 1) * m))
+            colind.append(len(rows))
+    rows.extend(range(K * m))
+    colind.append(len(rows))
+    sp = ca.Sparsity(K * m, 4 * K + 1, colind, rows)
+    nz = ca.vertcat(ca.vec(jm[:, lifted_cols]), ca.vec(jm[:, tf_cols]))
+    return ca.MX(sp, nz)
+
+
+def _block_hessian(hm: ca.MX, K: int) -> ca.MX:
+    """d²(νᵀφ)/dz_all² as a sparse symmetric MX from the per-sample 5 × 5 blocks ``hm``."""
+    lifted_cols = [5 * k + r for k in range(K) for r in range(4)]
+    tf_cols = [5 * k + 4 for k in range(K)]
+    colind, rows = [0], []
+    for k in range(K):
+        for _ in range(4):
+            rows.extend([4 * k, 4 * k + 1, 4 * k + 2, 4 * k + 3, 4 * K])
+            colind.append(len(rows))
+    rows.extend(range(4 * K + 1))
+    colind.append(len(rows))
+    sp = ca.Sparsity(4 * K + 1, 4 * K + 1, colind, rows)
+    nz = ca.vertcat(ca.vec(hm[:, lifted_cols]), ca.vec(hm[:4, tf_cols]),
+                    ca.sum2(hm[4, tf_cols]))
+    return ca.MX(sp, nz)
+
+
 #: Mapped copies of ``limits_at_sample`` kept per path (one per evaluated grid size).
 MAPPED_CACHE_SIZE = 32
 
@@ -392,6 +471,12 @@ def build_problem(
         lifted[0, :], lifted[1, :], lifted[2, :], lifted[3, :], ca.repmat(tf, 1, K)
     )
     w_quad = quadrature_weights(tau)
+    L = len(limits)
+    # The rows are affine in w and in the per-sample values φ = (limits; RMS integrands): built
+    # on a symbol for φ, their exact derivatives need only φ's own (sample_derivatives).
+    phi_sym = ca.MX.sym("phi", L + R, K)
+    lim_vals_actual, rms_vals_actual = lim_vals, rms_vals
+    lim_vals, rms_vals = phi_sym[:L, :], phi_sym[L:, :]
     rows = _Rows()
     # Γ̂ = B x / S (sample-major: the four derivatives of sample 0, then of sample 1, ...).
     rows.add(ca.vec(lifted_hat - gam_k / ca.DM(scales.lifted)), 0.0, 0.0,
@@ -411,6 +496,9 @@ def build_problem(
         rows.add(ca.mtimes(sparse_dm(con.matrix), x_hat) + ca.DM(con.offset) / scales.params,
                  0.0, np.inf, [(con.name, i) for i in range(con.matrix.shape[0])])
     w = ca.vertcat(x_hat, tf_hat, ca.vec(lifted_hat), ca.vec(running))
+    g_of_phi = ca.vertcat(*rows.exprs)
+    rows_fn = ca.Function("rows", [w, phi_sym], [g_of_phi], ["w", "phi"], ["g"])
+    g_expr = rows_fn(w, ca.vertcat(lim_vals_actual, rms_vals_actual))
     lbx, ubx = _variable_bounds(timing, scales, K, R, t_f_bounds,
                                 _rms_bound(backoff, rms_tighten, R))
     lbg, ubg = rows.bounds()
@@ -421,8 +509,11 @@ def build_problem(
     if report is not None:
         reporter = IterationReporter(w.numel(), lbg, ubg, n, scales.t_f, report)
         opts["iteration_callback"] = reporter
-    solver = ca.nlpsol("min_time", "ipopt", {"x": w, "f": tf_hat, "g": ca.vertcat(*rows.exprs)},
-                       opts)
+    if EXACT_SAMPLE_DERIVATIVES:
+        opts["jac_g"], opts["hess_lag"] = _exact_derivatives(
+            dynamics, w, g_expr, g_of_phi, phi_sym, lifted, tf, K
+        )
+    solver = ca.nlpsol("min_time", "ipopt", {"x": w, "f": tf_hat, "g": g_expr}, opts)
     point = _point_function(timing, tau, mapped, w_quad, scales, R)
     return Problem(
         timing=timing, dynamics=dynamics, tau=tau, limits=limits, rms=rms, solver=solver,
@@ -442,6 +533,45 @@ def _limit_rows_bound(backoff: float, tighten: np.ndarray | None) -> np.ndarray 
 def _rms_bound(backoff: float, rms_tighten: np.ndarray | None, R: int) -> np.ndarray:
     """RMS current / its limit <= this, per RMS limit."""
     return (1.0 - backoff) - (np.zeros(R) if rms_tighten is None else np.asarray(rms_tighten))
+
+
+#: Give IPOPT the constraint Jacobian and Lagrangian Hessian assembled from the per-sample
+#: SX derivatives (sample_derivatives) instead of CasADi's automatic MX ones: the same values,
+#: at a fraction of the evaluation cost.
+EXACT_SAMPLE_DERIVATIVES = True
+
+
+def _exact_derivatives(
+    dynamics: PathDynamics, w: ca.MX, g: ca.MX, g_of_phi: ca.MX, phi_sym: ca.MX,
+    lifted: ca.MX, tf: ca.MX, K: int,
+) -> tuple[ca.Function, ca.Function]:
+    """``jac_g`` and ``hess_lag`` for nlpsol from the per-sample derivatives.
+
+    g(w) = G(w, φ(z(w))) with G affine (A = ∂G/∂w, P = ∂G/∂φ constant) and z affine in w
+    (Z = ∂z/∂w constant), so ∂g/∂w = A + P (∂φ/∂z) Z and the Lagrangian's Hessian is
+    Zᵀ (Σ_k ∇²_z (ν_k · φ_k)) Z with ν = Pᵀ λ_g (the objective, t̂_f, is linear).
+    """
+    fns = sample_derivatives(dynamics)
+    m = phi_sym.size1()
+    z = ca.vertcat(ca.vec(lifted), tf)
+    zero_w, zero_phi = np.zeros(w.numel()), np.zeros(phi_sym.shape)
+    lin = ca.Function("linear_parts", [w, phi_sym],
+                      [ca.jacobian(g_of_phi, w), ca.jacobian(g_of_phi, phi_sym),
+                       ca.jacobian(z, w)])
+    A, P, Z = (ca.sparsify(d) for d in lin(zero_w, zero_phi))
+    tables = fns["tables_at"].map(K)(lifted[0, :])
+    derivs = (lifted[1, :], lifted[2, :], lifted[3, :], ca.repmat(tf, 1, K))
+    _, jm = fns["phi"].map(K)(*tables, *derivs)
+    jac = A + ca.mtimes(P, ca.mtimes(_block_jacobian(jm, K, m), Z))
+    p = ca.MX.sym("p", 0, 1)
+    jac_g = ca.Function("jac_g", [w, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
+    nu = ca.reshape(ca.mtimes(P.T, lam_g), m, K)
+    hm = fns["phi_hessian"].map(K)(*tables, *derivs, nu)
+    hess = ca.triu(ca.mtimes(Z.T, ca.mtimes(_block_hessian(hm, K), Z)))
+    hess_lag = ca.Function("hess_lag", [w, p, lam_f, lam_g], [hess],
+                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    return jac_g, hess_lag
 
 
 def _variable_bounds(

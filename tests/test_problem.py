@@ -1,0 +1,53 @@
+"""The NLP's derivatives: the per-sample assembly against CasADi's own automatic ones.
+
+IPOPT gets the constraint Jacobian and the Lagrangian's Hessian assembled from per-sample SX
+derivatives (``problem.sample_derivatives``). The oracle is CasADi's algorithmic
+differentiation of the same constraints through the interpolant (the problem built with
+``EXACT_SAMPLE_DERIVATIVES`` off), at a random point with random multipliers, on the SCARA
+(drives, friction, contact, RMS currents) with some limit rows screened out.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner import problem as problem_module
+from planner.problem import build_problem
+from planner.solve import bspline_samples, initial_time
+from planner.timing import BSplineTiming
+
+
+def _functions(dyn, exact: bool, keep: np.ndarray | None, monkeypatch) -> tuple:
+    monkeypatch.setattr(problem_module, "EXACT_SAMPLE_DERIVATIVES", exact)
+    timing = BSplineTiming(dyn.gamma_end, 14, 5)
+    tau = bspline_samples(timing, 4)
+    x0 = timing.initial_guess()
+    t_f = initial_time(dyn, timing, x0)
+    prob = build_problem(dyn, timing, tau, t_ref=t_f, keep=keep)
+    w = prob.initial_point(x0, t_f)
+    return prob, w, prob.solver.get_function("nlp_jac_g"), prob.solver.get_function("nlp_hess_l")
+
+
+@pytest.mark.parametrize("screened", [False, True])
+def test_assembled_jacobian_and_hessian_equal_casadis_own(scara_dyn, monkeypatch, screened):
+    rng = np.random.default_rng(3)
+    n_limits = len(problem_module.pointwise_limits(scara_dyn.robot))
+    K = bspline_samples(BSplineTiming(scara_dyn.gamma_end, 14, 5), 4).size
+    keep = rng.random((n_limits, K)) < 0.6 if screened else None
+    exact, w, jac_exact, hess_exact = _functions(scara_dyn, True, keep, monkeypatch)
+    auto, w_auto, jac_auto, hess_auto = _functions(scara_dyn, False, keep, monkeypatch)
+    assert exact.rms and np.array_equal(w, w_auto)
+    # Away from the start: perturb the iterate (γ stays on the path) and draw multipliers.
+    w = w * (1.0 + 0.05 * rng.standard_normal(w.size))
+    lam_g = rng.standard_normal(exact.n_constraints)
+    g1, j1 = (np.array(v) for v in jac_exact(w, []))
+    g2, j2 = (np.array(v) for v in jac_auto(w, []))
+    np.testing.assert_allclose(g1, g2, rtol=0, atol=1e-12 * np.abs(g2).max())
+    scale = np.abs(j2).max()
+    assert scale > 0
+    np.testing.assert_allclose(j1, j2, rtol=0, atol=1e-10 * scale)
+    h1 = np.array(hess_exact(w, [], 1.0, lam_g))
+    h2 = np.array(hess_auto(w, [], 1.0, lam_g))
+    assert np.abs(h2).max() > 0
+    np.testing.assert_allclose(np.triu(h1), np.triu(h2), rtol=0, atol=1e-9 * np.abs(h2).max())
