@@ -202,8 +202,9 @@ def bspline_samples(timing: BSplineTiming, per_span: int) -> np.ndarray:
 
 #: Grid maxima within this (relative) of their bound are located in continuous time.
 PEAK_BAND = 1e-3
-#: Golden-section steps per located peak (the bracket shrinks by 0.618 each).
-PEAK_STEPS = 40
+#: Golden-section steps per located peak (the bracket shrinks by 0.618 each: 25 leave 1e-5 of
+#: it, where a smooth peak's value differs from the maximum by far less than 1e-6).
+PEAK_STEPS = 25
 
 
 def locate_peaks(
