@@ -38,7 +38,8 @@ def test_assembled_jacobian_and_hessian_equal_casadis_own(scara_dyn, monkeypatch
     exact, w, jac_exact, hess_exact = _functions(scara_dyn, True, keep, monkeypatch)
     auto, w_auto, jac_auto, hess_auto = _functions(scara_dyn, False, keep, monkeypatch)
     assert exact.rms and np.array_equal(w, w_auto)
-    # Away from the start: perturb the iterate (γ stays on the path) and draw multipliers.
+    assert exact.n_constraints == auto.n_constraints
+    # Away from the start: perturb the iterate by 5 % and draw random multipliers.
     w = w * (1.0 + 0.05 * rng.standard_normal(w.size))
     lam_g = rng.standard_normal(exact.n_constraints)
     g1, j1 = (np.array(v) for v in jac_exact(w, []))

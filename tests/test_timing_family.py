@@ -62,3 +62,17 @@ def test_bspline_numeric_derivatives_agree_with_the_symbolic_basis_and_vanish_at
     for r in range(1, 4):  # at rest at both ends, to the last bit
         assert numeric[r][0] == 0.0 and numeric[r][1] == 0.0
     assert numeric[0][0] == 0.0 and numeric[0][1] == GAMMA_END
+
+
+def test_the_last_refinement_round_splits_the_widest_chosen_spans_that_fit() -> None:
+    from planner.solve import _widest_spans
+
+    knots = np.concatenate([np.zeros(5), [0.0, 0.1, 0.15, 0.5, 0.9, 1.0], np.ones(5)])
+    family = BSplineTiming(GAMMA_END, knots.size - 6, 5, knots)
+    spans = np.diff(family.breakpoints())  # 0.1, 0.05, 0.35, 0.4, 0.1
+    new = 0.5 * (family.breakpoints()[:-1] + family.breakpoints()[1:])
+    np.testing.assert_array_equal(_widest_spans(family, new, 10), new)  # all fit
+    picked = _widest_spans(family, new, 2)
+    np.testing.assert_allclose(picked, [0.325, 0.7])  # the 0.35 and 0.4 spans' midpoints
+    assert np.all(np.diff(picked) > 0) and spans.size == 5
+    assert _widest_spans(family, new, 0).size == 0
