@@ -218,7 +218,10 @@ class BSplineTiming(Timing):
         early, later = self._splines(c)
         out = [np.nan_to_num(early[0](tau))]
         for r in range(1, 4):
-            out.append(np.nan_to_num(np.where(late, later[r](tau), early[r](tau))))
+            d = np.empty_like(tau)
+            d[~late] = early[r](tau[~late])
+            d[late] = later[r](tau[late])
+            out.append(np.nan_to_num(d))
         return out
 
     def _splines(self, c: np.ndarray) -> tuple[list[BSpline], list[BSpline]]:
