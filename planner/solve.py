@@ -95,7 +95,7 @@ class BSplineOptions:
     max_control_points: int = 120
     degree: int = 5
     samples_per_span: int = 4
-    refine_tolerance: float = 1e-3
+    refine_tolerance: float = 5e-4
 
     def check(self) -> None:
         """Raise ConfigError on the first option out of range."""

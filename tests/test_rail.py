@@ -22,6 +22,7 @@ RAIL_GAP = 3e-3
 @pytest.mark.parametrize(
     ("d", "v", "a", "j"),
     [
+        (0.05, 1.0, 2.0, 10.0),  # jerk only: neither speed nor acceleration limit binds
         (0.6, 1.0, 2.0, 10.0),  # the acceleration limit just binds
         (2.0, 1.0, 2.0, 10.0),
         (100.0, 1.0, 2.0, 10.0),
