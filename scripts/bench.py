@@ -886,11 +886,13 @@ def joint_section(res: Results) -> list[str]:
         "included) on a joint-space path, and toppra's plain solve of section 1 on the same "
         "joint path. *free arm*: `tests/data/free_joint_path.yaml` (the SCARA's kinematics, "
         "efforts 1e5 N m so torque never binds; |q̇| ≤ 1.5, 2 rad/s, |q̈| ≤ 3, 4 rad/s²) through "
-        "five configurations: toppra's own problem, where toppra is the optimum (up to its grid) "
-        "and *vs toppra* is what our rest-to-rest ends (zero acceleration and jerk) and the "
-        "B-spline cost. *UR5*: `robots/ur5.yaml` with `robots/ur5_joint_path.csv`, under all "
-        "its limits (acceleration 5 rad/s², jerk 1250 rad/s³, efforts); there toppra ignores "
-        "the jerk limit, so its t_f is lower than any plan that meets it.",
+        "five configurations: toppra's own problem, where toppra is the optimum up to its grid "
+        "(its 1000-point profile can lie slightly above the exact optimum, so a plan can beat it "
+        "by that much) and *vs toppra* is what our rest-to-rest ends (zero acceleration and "
+        "jerk) and the B-spline cost against it. *UR5*: `robots/ur5.yaml` with "
+        "`robots/ur5_joint_path.csv`, under all its limits (acceleration 5 rad/s², jerk "
+        "1250 rad/s³, efforts); there toppra ignores the jerk limit, so its t_f is lower "
+        "than any plan that meets it.",
         table(["case", "path", "t_f s", "toppra constraints", "toppra t_f s", "vs toppra",
                "gap to bound", "active limits", "plan() s", "plan() / toppra"],
               [_joint_row(a) for a in res.joint]),
