@@ -481,7 +481,7 @@ def build_problem(
     # Γ̂ = B x / S (sample-major: the four derivatives of sample 0, then of sample 1, ...).
     rows.add(ca.vec(lifted_hat - gam_k / ca.DM(scales.lifted)), 0.0, 0.0,
              [("lifting", k) for k in range(K) for _ in range(4)])
-    per_row = np.broadcast_to(_limit_rows_bound(backoff, tighten), (len(limits) * K,))
+    per_row = np.broadcast_to(limit_bound(backoff, tighten), (len(limits), K)).T.ravel()
     kept = np.flatnonzero(np.ones((len(limits), K), bool).T.ravel() if keep is None
                           else np.asarray(keep, bool).T.ravel())
     names = [(lim.name, k) for k in range(K) for lim in limits]
@@ -524,10 +524,14 @@ def build_problem(
     )
 
 
-def _limit_rows_bound(backoff: float, tighten: np.ndarray | None) -> np.ndarray | float:
-    """|limit / bound| <= this at each pointwise-limit row (sample-major; see build_problem)."""
-    extra = 0.0 if tighten is None else np.asarray(tighten, dtype=float).T.ravel()
-    return (1.0 - backoff) - extra
+def limit_bound(backoff: float, tighten: np.ndarray | None) -> np.ndarray | float:
+    """|limit / bound| <= this per pointwise limit and sample, (limits, K) or a scalar.
+
+    Args:
+        backoff: Relative tightening of every limit (>= 0).
+        tighten: Extra relative tightening per limit and sample (limits, K), or None.
+    """
+    return (1.0 - backoff) - (0.0 if tighten is None else np.asarray(tighten, dtype=float))
 
 
 def _rms_bound(backoff: float, rms_tighten: np.ndarray | None, R: int) -> np.ndarray:

@@ -29,6 +29,7 @@ from planner.problem import (
     Problem,
     SampledLimits,
     build_problem,
+    limit_bound,
     quadrature_weights,
     sampled_limits,
 )
@@ -245,9 +246,8 @@ def dense_check(
     Each interval between samples is divided into `factor` equal parts, so the grid is dense
     where the samples are (short knot spans, where a long move's rest-to-rest phases are),
     not only on average; a uniform grid of as many points covers the long spans. The grid's
-    maxima near their bounds are located in continuous time
-    (locate_peaks) and their τ added to the grid, so a limit exceeded only between grid points
-    is seen.
+    maxima near their bounds are located in continuous time (locate_peaks) and their τ added
+    to the grid, so a limit exceeded only between grid points is seen.
 
     Returns:
         (τ grid, normalised pointwise values (limits, K), RMS ratios (rms,)).
@@ -381,7 +381,7 @@ def _solve(
         if solved.problem.keep is None:
             break
         lim, _ = solved.problem.at(solved.x, solved.t_f, tau)
-        bound = np.broadcast_to(_limit_bound(backoff, tighten), lim.shape)
+        bound = np.broadcast_to(limit_bound(backoff, tighten), lim.shape)
         if not np.any(~solved.problem.keep & (np.abs(lim) > bound)):
             break
         spent["iterations"] += solved.iterations
@@ -398,11 +398,6 @@ def _solve(
 
 #: Re-solves that add screened-out rows a solution exceeds, before imposing every row.
 SCREEN_ROUNDS = 4
-
-
-def _limit_bound(backoff: float, tighten: np.ndarray | None) -> np.ndarray | float:
-    """|limit / bound| <= this per limit and sample (as build_problem imposes it)."""
-    return (1.0 - backoff) - (0.0 if tighten is None else np.asarray(tighten, dtype=float))
 
 
 def _solve_rows(
