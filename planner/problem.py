@@ -216,13 +216,17 @@ def sample_derivatives(dynamics: PathDynamics) -> dict[str, ca.Function]:
     return {k: cache[k] for k in ("tables_at", "phi", "phi_hessian")}
 
 
+def _block_columns(K: int) -> tuple[list[int], list[int]]:
+    """Columns of K horzcat'ed 5-column blocks: the four γ-derivatives', and t_f's."""
+    return [5 * k + r for k in range(K) for r in range(4)], [5 * k + 4 for k in range(K)]
+
+
 def _block_jacobian(jm: ca.MX, K: int, m: int) -> ca.MX:
     """dφ/dz_all as a sparse MX from the per-sample blocks ``jm`` ((m, 5K), horzcat).
 
     z_all = [γ-derivatives of every sample (4K, sample-major), t_f]; φ stacked per sample.
     """
-    lifted_cols = [5 * k + r for k in range(K) for r in range(4)]
-    tf_cols = [5 * k + 4 for k in range(K)]
+    lifted_cols, tf_cols = _block_columns(K)
     colind, rows = [0], []
     for k in range(K):
         for _ in range(4):
@@ -237,8 +241,7 @@ def _block_jacobian(jm: ca.MX, K: int, m: int) -> ca.MX:
 
 def _block_hessian(hm: ca.MX, K: int) -> ca.MX:
     """d²(νᵀφ)/dz_all² as a sparse symmetric MX from the per-sample 5 × 5 blocks ``hm``."""
-    lifted_cols = [5 * k + r for k in range(K) for r in range(4)]
-    tf_cols = [5 * k + 4 for k in range(K)]
+    lifted_cols, tf_cols = _block_columns(K)
     colind, rows = [0], []
     for k in range(K):
         for _ in range(4):
@@ -346,6 +349,22 @@ class Problem(SampledLimits):
     def n_params(self) -> int:
         """Number of timing parameters x."""
         return self.timing.n_params
+
+    def duals_from(self, old: Problem, lam_g: np.ndarray) -> np.ndarray:
+        """Constraint multipliers of ``old`` (same samples, fewer limit rows) in these rows.
+
+        The limit rows this problem adds (screened out there, so not active) start at 0.
+        """
+        if old.keep is None or np.array_equal(old.keep, self.keep):
+            return lam_g
+        K, L = self.tau.size, len(self.limits)
+        full = np.zeros(L * K)
+        old_rows = np.flatnonzero(old.keep.T.ravel())
+        new_rows = np.flatnonzero(np.ones(L * K, bool) if self.keep is None
+                                  else self.keep.T.ravel())
+        n_old = old_rows.size
+        full[old_rows] = lam_g[4 * K : 4 * K + n_old]  # rows: lifting (4 K), limits, ...
+        return np.concatenate([lam_g[: 4 * K], full[new_rows], lam_g[4 * K + n_old :]])
 
     def initial_point(self, x: np.ndarray, t_f: float) -> np.ndarray:
         """The full (scaled) unknown vector w consistent with (x, t_f) in physical units."""
@@ -467,22 +486,21 @@ def build_problem(
     gam_k = ca.horzcat(*timing.derivatives(x, tau)).T  # (4, K), affine in x
     model, per_sample = sample_functions(dynamics)
     mapped = _mapped(dynamics, K)
-    lim_vals, rms_vals = mapped(
+    phi_vals = ca.vertcat(*mapped(
         lifted[0, :], lifted[1, :], lifted[2, :], lifted[3, :], ca.repmat(tf, 1, K)
-    )
+    ))
     w_quad = quadrature_weights(tau)
     L = len(limits)
     # The rows are affine in w and in the per-sample values φ = (limits; RMS integrands): built
     # on a symbol for φ, their exact derivatives need only φ's own (sample_derivatives).
     phi_sym = ca.MX.sym("phi", L + R, K)
-    lim_vals_actual, rms_vals_actual = lim_vals, rms_vals
     lim_vals, rms_vals = phi_sym[:L, :], phi_sym[L:, :]
     rows = _Rows()
     # Γ̂ = B x / S (sample-major: the four derivatives of sample 0, then of sample 1, ...).
     rows.add(ca.vec(lifted_hat - gam_k / ca.DM(scales.lifted)), 0.0, 0.0,
              [("lifting", k) for k in range(K) for _ in range(4)])
-    per_row = np.broadcast_to(limit_bound(backoff, tighten), (len(limits), K)).T.ravel()
-    kept = np.flatnonzero(np.ones((len(limits), K), bool).T.ravel() if keep is None
+    per_row = np.broadcast_to(limit_bound(backoff, tighten), (L, K)).T.ravel()
+    kept = np.flatnonzero(np.ones((L, K), bool).T.ravel() if keep is None
                           else np.asarray(keep, bool).T.ravel())
     names = [(lim.name, k) for k in range(K) for lim in limits]
     rows.add(ca.vec(lim_vals)[kept.tolist()], -per_row[kept], per_row[kept],
@@ -498,7 +516,7 @@ def build_problem(
     w = ca.vertcat(x_hat, tf_hat, ca.vec(lifted_hat), ca.vec(running))
     g_of_phi = ca.vertcat(*rows.exprs)
     rows_fn = ca.Function("rows", [w, phi_sym], [g_of_phi], ["w", "phi"], ["g"])
-    g_expr = rows_fn(w, ca.vertcat(lim_vals_actual, rms_vals_actual))
+    g_expr = rows_fn(w, phi_vals)
     lbx, ubx = _variable_bounds(timing, scales, K, R, t_f_bounds,
                                 _rms_bound(backoff, rms_tighten, R))
     lbg, ubg = rows.bounds()
@@ -511,7 +529,7 @@ def build_problem(
         opts["iteration_callback"] = reporter
     if EXACT_SAMPLE_DERIVATIVES:
         opts["jac_g"], opts["hess_lag"] = _exact_derivatives(
-            dynamics, w, g_expr, g_of_phi, phi_sym, lifted, tf, K
+            dynamics, w, rows_fn, g_of_phi, phi_sym, lifted, tf, K
         )
     solver = ca.nlpsol("min_time", "ipopt", {"x": w, "f": tf_hat, "g": g_expr}, opts)
     point = _point_function(timing, tau, mapped, w_quad, scales, R)
@@ -546,7 +564,7 @@ EXACT_SAMPLE_DERIVATIVES = True
 
 
 def _exact_derivatives(
-    dynamics: PathDynamics, w: ca.MX, g: ca.MX, g_of_phi: ca.MX, phi_sym: ca.MX,
+    dynamics: PathDynamics, w: ca.MX, rows_fn: ca.Function, g_of_phi: ca.MX, phi_sym: ca.MX,
     lifted: ca.MX, tf: ca.MX, K: int,
 ) -> tuple[ca.Function, ca.Function]:
     """``jac_g`` and ``hess_lag`` for nlpsol from the per-sample derivatives.
@@ -565,7 +583,8 @@ def _exact_derivatives(
     A, P, Z = (ca.sparsify(d) for d in lin(zero_w, zero_phi))
     tables = fns["tables_at"].map(K)(lifted[0, :])
     derivs = (lifted[1, :], lifted[2, :], lifted[3, :], ca.repmat(tf, 1, K))
-    _, jm = fns["phi"].map(K)(*tables, *derivs)
+    phi, jm = fns["phi"].map(K)(*tables, *derivs)
+    g = rows_fn(w, phi)  # the rows from the values φ's function gives with its Jacobian
     jac = A + ca.mtimes(P, ca.mtimes(_block_jacobian(jm, K, m), Z))
     p = ca.MX.sym("p", 0, 1)
     jac_g = ca.Function("jac_g", [w, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])
@@ -615,4 +634,3 @@ def _point_function(
     w = ca.vertcat(x / scales.params, tf / scales.t_f, ca.vec(gam_k / ca.DM(scales.lifted)),
                    ca.vec(cum))
     return ca.Function("point", [x, tf], [w], ["x", "t_f"], ["w"])
-

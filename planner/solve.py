@@ -448,7 +448,8 @@ def _solve_rows(
         ) from exc
     args: dict[str, Any] = {"x0": problem.initial_point(x0, t_f0)}
     if duals is not None:
-        args.update(x0=duals.w, lam_g0=_rows_duals(duals, problem), lam_x0=duals.lam_x)
+        args.update(x0=duals.w, lam_g0=problem.duals_from(duals.problem, duals.lam_g),
+                    lam_x0=duals.lam_x)
     start = time.perf_counter()
     try:
         sol = problem.solver(
@@ -505,22 +506,6 @@ def _screen(probe: SampledLimits, x: np.ndarray, t_f: float) -> np.ndarray:
     near[:, :-1] = np.maximum(near[:, :-1], a[:, 1:])
     near[:, 1:] = np.maximum(near[:, 1:], a[:, :-1])
     return near >= SCREEN
-
-
-def _rows_duals(old: _Solved, new: Problem) -> np.ndarray:
-    """The old solution's constraint multipliers in the new problem's rows (same samples).
-
-    Limit rows the new problem adds (screened out before, so not active) start at 0.
-    """
-    if old.problem.keep is None or np.array_equal(old.problem.keep, new.keep):
-        return old.lam_g
-    K, L = new.tau.size, len(new.limits)
-    full = np.zeros(L * K)
-    old_rows = np.flatnonzero(old.problem.keep.T.ravel())
-    new_rows = np.flatnonzero(new.keep.T.ravel())
-    n_old = old_rows.size
-    full[old_rows] = old.lam_g[4 * K : 4 * K + n_old]
-    return np.concatenate([old.lam_g[: 4 * K], full[new_rows], old.lam_g[4 * K + n_old :]])
 
 
 def initial_time(dyn: PathDynamics, timing: BSplineTiming, x: np.ndarray) -> float:
