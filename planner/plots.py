@@ -18,6 +18,10 @@ from __future__ import annotations
 
 import io
 import logging
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
@@ -360,19 +364,58 @@ def _rms_line(ax: Axes, t: np.ndarray, current: np.ndarray, bound: float | None)
     return f"\nRMS {rms:.4g} A, RMS limit {bound:.4g} A"
 
 
-def write_figures(plan: Plan, traj: Trajectory, out_dir: Path) -> list[Path]:
+#: Figures render in up to this many forked processes (one a figure, at most one a core); 1,
+#: or a platform without ``fork``, renders them one after another in this process.
+FIGURE_WORKERS = 2
+
+#: What a forked worker renders: set just before the pool forks, read by _render_one.
+_JOB: tuple[Plan, Trajectory, Path] | None = None
+
+
+def _makers() -> list[Any]:
+    """The figure functions, in FIGURES order."""
+    return [path_figure, timing_figure, joints_figure, cartesian_figure, drives_figure]
+
+
+def _render_one(i: int) -> Path:
+    """Render figure i of the job the pool was forked with (in a worker process)."""
+    assert _JOB is not None
+    plan, traj, out_dir = _JOB
+    return _makers()[i](plan, traj, out_dir / FIGURES[i])
+
+
+def write_figures(plan: Plan, traj: Trajectory, out_dir: Path,
+                  workers: int | None = None) -> list[Path]:
     """Write every figure of a plan into a folder.
+
+    Rendering dominates (matplotlib draws every panel's text and lines), and the figures are
+    independent, so they render in forked worker processes, which see the plan without
+    pickling it; the files are the same as those rendered here.
 
     Args:
         plan: The plan.
         traj: The plan sampled in time (s).
         out_dir: The folder (must exist).
+        workers: Processes to render in (default FIGURE_WORKERS, at most the CPU count).
 
     Returns:
         The PNG files written, in FIGURES order.
     """
-    makers = [path_figure, timing_figure, joints_figure, cartesian_figure, drives_figure]
-    out = []
-    for name, make in zip(FIGURES, makers, strict=True):
-        out.append(make(plan, traj, Path(out_dir) / name))
-    return out
+    global _JOB
+    out_dir = Path(out_dir)
+    workers = min(FIGURE_WORKERS if workers is None else workers, os.cpu_count() or 1,
+                  len(FIGURES))
+    if workers > 1 and "fork" in multiprocessing.get_all_start_methods():
+        # The drive and joint figures have the most panels: they go first.
+        order = [4, 2, 1, 3, 0]
+        _JOB = (plan, traj, out_dir)
+        try:
+            with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as ex:
+                done = dict(zip(order, ex.map(_render_one, order), strict=True))
+            return [done[i] for i in range(len(FIGURES))]
+        except (OSError, BrokenProcessPool) as exc:
+            log.warning("figures: worker processes failed (%s); rendering them here", exc)
+        finally:
+            _JOB = None
+    return [make(plan, traj, out_dir / name) for name, make in zip(FIGURES, _makers(),
+                                                                    strict=True)]

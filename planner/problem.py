@@ -20,6 +20,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from planner import codegen
 from planner.dynamics import PathDynamics, evaluate
 from planner.limits import Limit, pointwise_limits, rms_limits
 from planner.timing import Timing, sparse_dm
@@ -173,6 +174,23 @@ def sample_functions(dynamics: PathDynamics) -> tuple[ca.Function, ca.Function]:
     return cache["drive_model"], cache["limits_at_sample"]
 
 
+def numeric_limits_at_sample(dynamics: PathDynamics) -> ca.Function:
+    """``limits_at_sample`` on the compiled drive model (planner.codegen), built once.
+
+    The same values; for numeric evaluation and for rows whose derivatives IPOPT gets from
+    :func:`sample_derivatives` (the compiled model has only a first-order reverse derivative,
+    for the gradient nlpsol builds when it is created).
+    """
+    cache = dynamics.cache
+    if "numeric_limits_at_sample" not in cache:
+        model, symbolic = sample_functions(dynamics)
+        fast = codegen.compiled(model, reverse=True)
+        cache["numeric_limits_at_sample"] = (
+            symbolic if fast is model else limits_at_sample(dynamics, fast)
+        )
+    return cache["numeric_limits_at_sample"]
+
+
 def sample_derivatives(dynamics: PathDynamics) -> dict[str, ca.Function]:
     """Per-sample values and exact first and second derivatives, as pure SX functions.
 
@@ -209,10 +227,11 @@ def sample_derivatives(dynamics: PathDynamics) -> dict[str, ca.Function]:
     phi, jac, hess = (ca.substitute(e, delta, 0.0) for e in (phi, jac, hess))
     names = ["tables", "d_tables", "dd_tables", "gamma_tau", "gamma_tautau", "gamma_taututau",
              "t_f"]
-    cache["phi"] = ca.Function("phi", [*T, g1, g2, g3, tf], [phi, ca.densify(jac)], names,
-                               ["phi", "jac"])
-    cache["phi_hessian"] = ca.Function("phi_hessian", [*T, g1, g2, g3, tf, nu],
-                                       [ca.densify(hess)], [*names, "nu"], ["hess"])
+    # Compiled (planner.codegen): their derivatives are never asked for.
+    cache["phi"] = codegen.compiled(ca.Function(
+        "phi", [*T, g1, g2, g3, tf], [phi, ca.densify(jac)], names, ["phi", "jac"]))
+    cache["phi_hessian"] = codegen.compiled(ca.Function(
+        "phi_hessian", [*T, g1, g2, g3, tf, nu], [ca.densify(hess)], [*names, "nu"], ["hess"]))
     return {k: cache[k] for k in ("tables_at", "phi", "phi_hessian")}
 
 
@@ -259,14 +278,20 @@ def _block_hessian(hm: ca.MX, K: int) -> ca.MX:
 MAPPED_CACHE_SIZE = 32
 
 
-def _mapped(dynamics: PathDynamics, size: int) -> ca.Function:
-    """``limits_at_sample`` mapped over ``size`` samples, built once per size."""
+def _mapped(dynamics: PathDynamics, size: int, numeric: bool = True) -> ca.Function:
+    """``limits_at_sample`` mapped over ``size`` samples, built once per size.
+
+    ``numeric`` maps the compiled one (:func:`numeric_limits_at_sample`), else the one CasADi
+    can differentiate.
+    """
     maps = dynamics.cache.setdefault("mapped", {})
-    if size not in maps:
+    key = (size, numeric)
+    if key not in maps:
         if len(maps) >= MAPPED_CACHE_SIZE:
             maps.pop(next(iter(maps)))
-        maps[size] = sample_functions(dynamics)[1].map(size)
-    return maps[size]
+        fn = numeric_limits_at_sample(dynamics) if numeric else sample_functions(dynamics)[1]
+        maps[key] = fn.map(size)
+    return maps[key]
 
 
 @dataclass
@@ -485,7 +510,8 @@ def build_problem(
     lifted = lifted_hat * ca.DM(scales.lifted)
     gam_k = ca.horzcat(*timing.derivatives(x, tau)).T  # (4, K), affine in x
     model, per_sample = sample_functions(dynamics)
-    mapped = _mapped(dynamics, K)
+    # IPOPT differentiates the rows itself unless it gets their exact derivatives.
+    mapped = _mapped(dynamics, K, numeric=EXACT_SAMPLE_DERIVATIVES)
     phi_vals = ca.vertcat(*mapped(
         lifted[0, :], lifted[1, :], lifted[2, :], lifted[3, :], ca.repmat(tf, 1, K)
     ))

@@ -16,14 +16,16 @@ contact vanish at rest in the smoothed model).
 
 The electrical time constants L/R (0.02–0.3 ms for the SCARA's motors) are four to five orders
 of magnitude below the motion's duration, so the system is stiff: it is integrated with an
-implicit method (scipy's Radau, or LSODA/BDF) at tight tolerances, given the right-hand side's
+implicit method (scipy's Radau, or LSODA/BDF), given the right-hand side's
 exact Jacobian (Pinocchio's ABA derivatives and the chain rule through the friction, contact and
 drive torques) instead of finite differences of it. U(t) is sampled from the plan
 on a fine grid and interpolated by cubic splines, one per interval between the timing's knots
 (U is only C¹ across a degree-5 B-spline's knots), sampled up to 20 times denser where a
 joint's Coulomb friction turns (|q̇| < 5 ε: tanh(q̇/ε) switches within ~ε/|q̈|, milliseconds in a fast
-plan, and the voltage's R I term with it). On the optimised SCARA plan a plain 1 kHz spline
-drifted by 5e-7 rad, these splines by 6e-10 rad.
+plan, and the voltage's R I term with it). On the optimised SCARA plan at rtol 1e-8 a plain
+1 kHz spline drifted by 5e-7 rad, these splines by 6e-10 rad. The default tolerances (rtol 1e-6)
+leave an integration error near 1e-8 rad: far below any deviation that matters, at a third of
+the evaluations; pass rtol 1e-8 for the tighter check.
 
 Open loop, nothing pulls the arm back to the plan: velocity errors decay (the back-EMF acts as
 a strong viscous damper, N² K_m K_b / R, under voltage drive) but position errors integrate and
@@ -598,8 +600,8 @@ def _plan_signals(
 
 def simulate(
     plan: Plan,
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
+    rtol: float = 1e-6,
+    atol: float = 1e-9,
     method: str = "Radau",
     rate: float = 200.0,
     voltage_rate: float = 1000.0,

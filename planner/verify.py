@@ -43,7 +43,7 @@ IK_ACCEPT = 1e-10
 #: Peaks on the grid within this relative distance of their bound (or above it) are located.
 LOCATE_WITHIN = 1e-3
 #: Tolerance of the located peak's time, relative to t_f.
-LOCATE_XATOL = 1e-9
+LOCATE_XATOL = 1e-7
 
 
 @dataclass

@@ -223,3 +223,16 @@ def test_figures(plan: Plan, tmp_path: Path) -> None:
         assert distinct_colours(img) > 50, f.name
     assert (tmp_path / "keep.png").read_bytes() == b"not mine"
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([*plots.FIGURES, "keep.png"])
+
+
+def test_figures_in_workers_match_those_rendered_here(plan: Plan, tmp_path: Path) -> None:
+    # The forked workers render from the same plan: the same bytes as a sequential render.
+    traj = plan.sample(RATE)
+    (tmp_path / "here").mkdir()
+    (tmp_path / "pool").mkdir()
+    here = plots.write_figures(plan, traj, tmp_path / "here", workers=1)
+    pool = plots.write_figures(plan, traj, tmp_path / "pool", workers=2)
+    assert [f.name for f in pool] == plots.FIGURES
+    assert [f.parent for f in pool] == [tmp_path / "pool"] * len(pool)
+    for a, b in zip(here, pool, strict=True):
+        assert a.read_bytes() == b.read_bytes(), a.name

@@ -4,7 +4,9 @@ The simulation integrates Pinocchio's dynamics, the friction and contact models 
 circuits under the plan's voltages; the plan comes from the path tables. Agreement between the
 two is the test.
 
-Deviation bound: 1e-6 rad per joint and 1e-6 m at the tool, with rtol = 1e-8, atol = 1e-10.
+Deviation bound: 1e-6 rad per joint and 1e-6 m at the tool, with rtol = 1e-8, atol = 1e-10
+(PRECISE). simulate()'s defaults (rtol 1e-6, atol 1e-9, what plan() runs) keep the same bound
+with less margin (the integrator's error about 20 times larger): test_default_tolerances.
 What remains between plan and simulation is (i) the integrator's error, which the tolerances
 keep near 1e-9 rad (measured on the 30 s plan: 1.2e-9 rad at rtol 1e-8, 2.7e-11 rad at 1e-10;
 it shrinks with the tolerance, so it is integration error, not a model mismatch); (ii) the
@@ -43,6 +45,7 @@ from planner.robot import Robot, load_robot
 from planner.simulate import ArmModel, LapackRadau, PiecewiseCubic, SimulationResult, simulate
 
 JOINT_BOUND = 1e-6  # rad, see the module docstring
+PRECISE = {"rtol": 1e-8, "atol": 1e-10}  # the tolerances the module docstring's figures use
 TOOL_BOUND = 1e-6  # m
 
 
@@ -63,7 +66,7 @@ class ScaledVoltage:
 
 @pytest.fixture(scope="module")
 def slow_run(scara: Robot, scara_dyn: PathDynamics) -> SimulationResult:
-    return simulate(hand_plan(scara, scara_dyn, 30.0))
+    return simulate(hand_plan(scara, scara_dyn, 30.0), **PRECISE)
 
 
 def check_close(res: SimulationResult) -> None:
@@ -88,9 +91,21 @@ def test_slow_plan_is_followed_open_loop(slow_run: SimulationResult) -> None:
 def test_faster_plan_is_followed_open_loop(scara: Robot, scara_dyn: PathDynamics) -> None:
     # 8.3 s is just slower than the fastest feasible t_f of this timing shape (8.24 s, where
     # the shoulder reaches its speed limit); voltages up to 17 V, currents to 0.25 A.
-    res = simulate(hand_plan(scara, scara_dyn, 8.3))
+    res = simulate(hand_plan(scara, scara_dyn, 8.3), **PRECISE)
     check_close(res)
     assert np.abs(res.qd).max(axis=0)[0] > 1.4  # rad/s: a real motion, not a crawl
+
+
+def test_default_tolerances(scara: Robot, scara_dyn: PathDynamics) -> None:
+    # plan()'s check runs at simulate()'s defaults: still within the bound on a fast plan,
+    # and the integrator's error shrinks with the tolerance (it is not a model mismatch).
+    plan = hand_plan(scara, scara_dyn, 8.3)
+    res = simulate(plan)
+    assert (res.rtol, res.atol) == (1e-6, 1e-9)
+    check_close(res)
+    precise = simulate(plan, **PRECISE)
+    assert precise.max_joint_deviation < 0.2 * res.max_joint_deviation
+    assert precise.nfev > res.nfev
 
 
 def test_deviation_detects_a_drive_error(scara: Robot, scara_dyn: PathDynamics) -> None:
@@ -103,7 +118,7 @@ def test_deviation_detects_a_drive_error(scara: Robot, scara_dyn: PathDynamics) 
 def test_joints_without_drives_get_the_planned_torque() -> None:
     robot = load_robot(DATA / "bound_velocity_only.yaml")
     dyn = build_path_dynamics(robot, solve_joint_path(robot, make_path(robot.path_config)))
-    res = simulate(hand_plan(robot, dyn, 5.0))
+    res = simulate(hand_plan(robot, dyn, 5.0), **PRECISE)
     check_close(res)
     assert np.isnan(res.current).all()  # no drives, no currents
 
@@ -117,7 +132,7 @@ def test_unknown_method_is_rejected(scara: Robot, scara_dyn: PathDynamics) -> No
 def test_optimised_plan_is_followed_open_loop() -> None:
     # planner.solve's plan rides its voltage, current and speed limits (t_f = 2.755 s);
     # measured deviation 3.6e-10 rad, 7e-11 m.
-    res = simulate(optimised_scara_plan())
+    res = simulate(optimised_scara_plan(), **PRECISE)
     check_close(res)
     assert res.max_current_deviation < 1e-5 * np.abs(res.current_plan).max()
 
@@ -132,7 +147,7 @@ def test_drives_without_inductance_have_algebraic_currents(
     ]
     robot = dataclasses.replace(scara, joints=joints)
     dyn = PathDynamics(robot, scara_dyn.joint_path, scara_dyn.tables)
-    res = simulate(hand_plan(robot, dyn, 8.3))
+    res = simulate(hand_plan(robot, dyn, 8.3), **PRECISE)
     check_close(res)
     assert res.max_current_deviation < 1e-5 * np.abs(res.current_plan).max()
 

@@ -1,0 +1,153 @@
+"""Compiled CasADi functions: C code generated once, built by the system compiler, cached.
+
+The optimiser evaluates a few small SX functions (the drive model at one sample, and its exact
+first and second derivatives) at every sample in every IPOPT iteration. CasADi's virtual
+machine interprets them; the same function as C, compiled, computes the same operations in
+the same order several times faster. :func:`compiled` returns that compiled copy, loaded as a
+CasADi ``external``, or the function itself when it cannot be had.
+
+* **Cache.** A library is named by a hash of its C source (which holds the robot's parameters
+  and limits as constants), the compiler, its flags and CasADi's version, and kept in
+  ``$PLANNER_CACHE_DIR`` (default ``$XDG_CACHE_HOME/planner`` or ``~/.cache/planner``). The
+  same robot and limits in a later plan, or a later process, load it without compiling.
+* **Fallback.** Without a compiler (``$CC``, else ``cc`` or ``gcc`` on the PATH), or if
+  compiling or loading fails, or the compiled copy disagrees with the interpreted function at
+  a test point, the interpreted function is returned: the same results, more slowly. The
+  first such case is logged as a warning, naming the reason.
+* ``PLANNER_CODEGEN=0`` in the environment always interprets.
+
+A compiled copy has no derivatives beyond those compiled with it (``reverse``): only functions
+whose derivatives the caller builds itself, or never evaluates, are compiled.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+#: Environment variable: "0" turns compilation off.
+ENV_SWITCH = "PLANNER_CODEGEN"
+#: Environment variable: the folder of compiled libraries.
+ENV_CACHE = "PLANNER_CACHE_DIR"
+#: Compiler flags. -O2 costs a fraction of a second more to compile than -O1 on the Hessian,
+#: which pays back within one plan.
+FLAGS = ("-O2", "-fPIC", "-shared")
+#: Longest a compile may take (s) before it is abandoned (and the function interpreted).
+COMPILE_TIMEOUT_S = 120.0
+
+_loaded: dict[str, ca.Function] = {}
+_warned: set[str] = set()
+
+
+def enabled() -> bool:
+    """Whether compilation is on (``PLANNER_CODEGEN`` is not "0")."""
+    return os.environ.get(ENV_SWITCH, "1").strip() != "0"
+
+
+def cache_dir() -> Path:
+    """The folder of compiled libraries (see the module docstring)."""
+    if os.environ.get(ENV_CACHE):
+        return Path(os.environ[ENV_CACHE])
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "planner"
+
+
+def compiler() -> str | None:
+    """The C compiler: ``$CC``, else ``cc`` or ``gcc`` on the PATH, else None."""
+    return os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+
+
+def compiled(fn: ca.Function, reverse: bool = False) -> ca.Function:
+    """A compiled copy of a CasADi function, or ``fn`` itself (see the module docstring).
+
+    Args:
+        fn: A function CasADi can generate C code for (SX, or MX of such).
+        reverse: Also compile its first-order reverse derivative (``adj1_<name>``, which
+            CasADi finds in the library), for a function inside rows whose gradient CasADi
+            builds (nlpsol builds one when it is created, though IPOPT gets the rows'
+            derivatives elsewhere).
+
+    Returns:
+        A CasADi external with fn's name, inputs and outputs, or fn.
+    """
+    if not enabled():
+        return fn
+    cc = compiler()
+    if cc is None:
+        _warn_once("no C compiler", f"no C compiler found (set CC, or install gcc): the "
+                   f"optimiser's functions are interpreted, which is slower")
+        return fn
+    cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
+    cg.add(fn)
+    if reverse:
+        cg.add(fn.reverse(1))
+    source = cg.dump()
+    key = hashlib.sha256(
+        "\n".join([source, cc, " ".join(FLAGS), ca.__version__]).encode()
+    ).hexdigest()[:24]
+    if key in _loaded:
+        return _loaded[key]
+    lib = cache_dir() / f"{fn.name()}_{key}.so"
+    try:
+        if not lib.exists():
+            _build(cc, source, lib)
+        ext = ca.external(fn.name(), str(lib))
+        _check_same(fn, ext)
+    except (OSError, RuntimeError, ValueError, subprocess.SubprocessError) as exc:
+        _warn_once(str(type(exc).__name__), f"compiling '{fn.name()}' with {cc} failed "
+                   f"({_first_line(exc)}): it is interpreted, which is slower; set "
+                   f"{ENV_SWITCH}=0 to skip compiling, or check {lib.parent}")
+        return fn
+    _loaded[key] = ext
+    return ext
+
+
+def _build(cc: str, source: str, lib: Path) -> None:
+    """Compile C source into the shared library ``lib``, atomically (concurrent plans)."""
+    start = time.perf_counter()
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
+        src = Path(tmp) / "fn.c"
+        src.write_text(source)
+        out = Path(tmp) / lib.name
+        proc = subprocess.run([cc, *FLAGS, str(src), "-o", str(out)], capture_output=True,
+                              text=True, timeout=COMPILE_TIMEOUT_S, check=False)
+        if proc.returncode != 0:
+            raise RuntimeError(f"exit {proc.returncode}: {proc.stderr.strip()[:300]}")
+        os.replace(out, lib)
+    log.info("compiled %s in %.2f s", lib.name, time.perf_counter() - start)
+
+
+def _check_same(fn: ca.Function, ext: ca.Function) -> None:
+    """Raise ValueError unless ext computes fn at a test point (a stale or foreign library)."""
+    if (ext.n_in(), ext.n_out()) != (fn.n_in(), fn.n_out()):
+        raise ValueError("the library's inputs or outputs differ from the function's")
+    rng = np.random.default_rng(0)
+    args = [ca.DM(fn.sparsity_in(i), rng.uniform(0.5, 1.5, fn.nnz_in(i)))
+            for i in range(fn.n_in())]
+    for a, b in zip(fn.call(args), ext.call(args), strict=True):
+        a, b = np.array(a), np.array(b)
+        if a.shape != b.shape or not np.allclose(a, b, rtol=1e-9, atol=1e-12, equal_nan=True):
+            raise ValueError("the library's values differ from the function's")
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _warn_once(reason: str, message: str) -> None:
+    if reason not in _warned:
+        _warned.add(reason)
+        log.warning("%s", message)

@@ -1,0 +1,137 @@
+"""planner.codegen: the optimiser's per-sample functions compiled to C, cached, with a fallback.
+
+The compiled functions are checked against CasADi's own interpreter of the same functions
+(two independent evaluators of one expression graph), and whole plans with and without a
+compiler against each other.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+from conftest import DATA
+
+from planner import codegen
+from planner.dynamics import PathDynamics
+from planner.joint_paths import JointPath
+from planner.problem import numeric_limits_at_sample, sample_derivatives
+from planner.robot import Robot, load_robot
+from planner.solve import PlanOptions, plan
+
+needs_compiler = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler")
+
+
+@pytest.fixture
+def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """An empty library cache, and nothing loaded yet in this process."""
+    monkeypatch.setenv(codegen.ENV_CACHE, str(tmp_path / "cache"))
+    monkeypatch.delenv(codegen.ENV_SWITCH, raising=False)
+    monkeypatch.setattr(codegen, "_loaded", {})
+    monkeypatch.setattr(codegen, "_warned", set())
+    return tmp_path / "cache"
+
+
+def fresh(robot: Robot, jp: JointPath, tables: dict) -> PathDynamics:
+    """The same tables with an empty function cache."""
+    return PathDynamics(robot, jp, tables)
+
+
+def random_inputs(fn: ca.Function, rng: np.random.Generator, K: int) -> list[np.ndarray]:
+    """Inputs for fn mapped over K samples, on the scale of a real plan's."""
+    return [rng.uniform(0.2, 1.5, (fn.size1_in(i), K)) for i in range(fn.n_in())]
+
+
+@needs_compiler
+def test_compiled_functions_match_the_interpreter(
+    cache: Path, scara: Robot, scara_jp: JointPath, scara_dyn: PathDynamics,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    fast = sample_derivatives(fresh(scara, scara_jp, scara_dyn.tables))
+    assert all(fast[k].is_a("External") for k in ("phi", "phi_hessian"))
+    monkeypatch.setenv(codegen.ENV_SWITCH, "0")
+    slow = sample_derivatives(fresh(scara, scara_jp, scara_dyn.tables))
+    assert not any(slow[k].is_a("External") for k in ("phi", "phi_hessian"))
+    rng = np.random.default_rng(3)
+    K = 50
+    for name in ("phi", "phi_hessian"):
+        args = random_inputs(slow[name], rng, K)
+        a = slow[name].map(K)(*args)
+        b = fast[name].map(K)(*args)
+        for x, y in zip(a if isinstance(a, tuple) else [a], b if isinstance(b, tuple) else [b],
+                        strict=True):
+            x, y = np.array(x), np.array(y)
+            assert np.abs(x).max() > 0
+            np.testing.assert_allclose(y, x, rtol=1e-12, atol=1e-12 * np.abs(x).max())
+    assert sorted(p.name.split("_")[0] for p in cache.iterdir()) == ["phi", "phi"]
+
+
+@needs_compiler
+def test_libraries_are_cached_across_processes(
+    cache: Path, scara: Robot, scara_jp: JointPath, scara_dyn: PathDynamics,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    numeric_limits_at_sample(fresh(scara, scara_jp, scara_dyn.tables))
+    libs = sorted(cache.iterdir())
+    assert [p.name.split("_")[0] for p in libs] == ["drive"]
+    # A later process: nothing loaded, the library on disk. It is loaded, not compiled.
+    monkeypatch.setattr(codegen, "_loaded", {})
+    built: list[Path] = []
+    monkeypatch.setattr(codegen, "_build", lambda cc, src, lib: built.append(lib))
+    numeric_limits_at_sample(fresh(scara, scara_jp, scara_dyn.tables))
+    assert built == [] and sorted(cache.iterdir()) == libs
+    [loaded] = codegen._loaded.values()
+    assert loaded.is_a("External") and loaded.name() == "drive_model"
+
+
+@needs_compiler
+def test_a_foreign_library_is_not_trusted(cache: Path) -> None:
+    x = ca.SX.sym("x", 3)
+    fn = ca.Function("probe", [x], [ca.sin(x) * x[0]], ["x"], ["y"])
+    assert codegen.compiled(fn).is_a("External")
+    # Another function written over the cached library: found different, and interpreted.
+    [lib] = cache.iterdir()
+    other = ca.Function("probe", [x], [ca.cos(x) * x[0]], ["x"], ["y"])
+    cg = ca.CodeGenerator("probe.c", {"with_header": False})
+    cg.add(other)
+    codegen._build(codegen.compiler(), cg.dump(), lib)
+    codegen._loaded.clear()
+    assert codegen.compiled(fn) is fn
+
+
+def test_without_a_compiler_the_functions_are_interpreted(
+    cache: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    x = ca.SX.sym("x", 2)
+    fn = ca.Function("probe", [x], [x**2])
+    monkeypatch.setattr(codegen, "compiler", lambda: None)
+    with caplog.at_level(logging.WARNING, logger="planner.codegen"):
+        assert codegen.compiled(fn) is fn
+    assert "no C compiler" in caplog.text
+    monkeypatch.setattr(codegen, "compiler", lambda: "/bin/false")
+    with caplog.at_level(logging.WARNING, logger="planner.codegen"):
+        assert codegen.compiled(fn) is fn
+    assert "compiling 'probe' with /bin/false failed" in caplog.text
+    monkeypatch.setenv(codegen.ENV_SWITCH, "0")
+    assert codegen.compiled(fn) is fn
+
+
+def test_plans_are_the_same_with_and_without_a_compiler(
+    cache: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    robot = load_robot(DATA / "slider.yaml")
+    options = PlanOptions(simulate=False)
+    plans = {}
+    for switch in ("1", "0"):
+        monkeypatch.setenv(codegen.ENV_SWITCH, switch)
+        plans[switch] = plan(robot, options=options)
+    fast, slow = plans["1"], plans["0"]
+    if codegen.compiler() is not None:
+        assert any(p.name.startswith("phi_hessian") for p in cache.iterdir())
+    assert fast.verification.ok and slow.verification.ok
+    assert fast.t_f == pytest.approx(slow.t_f, rel=1e-9)
+    assert [h["control_points"] for h in fast.history] == \
+        [h["control_points"] for h in slow.history]
