@@ -388,8 +388,9 @@ class Problem(SampledLimits):
         new_rows = np.flatnonzero(np.ones(L * K, bool) if self.keep is None
                                   else self.keep.T.ravel())
         n_old = old_rows.size
-        full[old_rows] = lam_g[4 * K : 4 * K + n_old]  # rows: lifting (4 K), limits, ...
-        return np.concatenate([lam_g[: 4 * K], full[new_rows], lam_g[4 * K + n_old :]])
+        first = 4 * K if lifts(self.timing) else 0  # rows: lifting (4 K, if lifted), limits, ...
+        full[old_rows] = lam_g[first : first + n_old]
+        return np.concatenate([lam_g[:first], full[new_rows], lam_g[first + n_old :]])
 
     def initial_point(self, x: np.ndarray, t_f: float) -> np.ndarray:
         """The full (scaled) unknown vector w consistent with (x, t_f) in physical units."""
@@ -459,6 +460,23 @@ def problem_scales(timing: Timing, tau: np.ndarray, t_ref: float) -> Scales:
     return Scales(params=timing.gamma_end, t_f=float(t_ref), lifted=lifted)
 
 
+#: Lift the γ-derivatives at the samples into unknowns of their own: None lifts exactly the
+#: families whose parameter bounds do not keep γ(τ) on the path (see :func:`lifts`).
+LIFT: bool | None = None
+
+
+def lifts(timing: Timing) -> bool:
+    """Whether a problem on this family has the lifted unknowns Γ̂ and E (see Problem).
+
+    Lifted, the bounds γ ∈ [0, γ_f] and γ̇ >= 0 at the samples are bounds on unknowns, which
+    IPOPT keeps at every iterate, so the tables are never looked up off the path whatever
+    the family. A family whose own parameter bounds already keep γ(τ) in [0, γ_f]
+    (``Timing.hull_bounded``) needs no lifting: its rows are functions of x and t_f alone,
+    and the KKT systems IPOPT factors are several times smaller.
+    """
+    return (not timing.hull_bounded) if LIFT is None else LIFT
+
+
 def build_problem(
     dynamics: PathDynamics,
     timing: Timing,
@@ -502,13 +520,15 @@ def build_problem(
     tau = np.asarray(tau, dtype=float)
     K, R, n = tau.size, len(rms), timing.n_params
     scales = problem_scales(timing, tau, t_ref or float(np.sqrt(np.prod(t_f_bounds))))
+    lift = lifts(timing)
     x_hat = ca.MX.sym("x", n)
     tf_hat = ca.MX.sym("t_f")
-    lifted_hat = ca.MX.sym("gamma_samples", 4, K)
-    running = ca.MX.sym("rms_running", R, K)
+    lifted_hat = ca.MX.sym("gamma_samples", 4, K if lift else 0)
+    running = ca.MX.sym("rms_running", R, K if lift else 0)
     x, tf = x_hat * scales.params, tf_hat * scales.t_f
-    lifted = lifted_hat * ca.DM(scales.lifted)
     gam_k = ca.horzcat(*timing.derivatives(x, tau)).T  # (4, K), affine in x
+    # The γ-derivatives at the samples: unknowns of their own (lifted), or B x itself.
+    lifted = lifted_hat * ca.DM(scales.lifted) if lift else gam_k
     model, per_sample = sample_functions(dynamics)
     # IPOPT differentiates the rows itself unless it gets their exact derivatives.
     mapped = _mapped(dynamics, K, numeric=EXACT_SAMPLE_DERIVATIVES)
@@ -522,20 +542,25 @@ def build_problem(
     phi_sym = ca.MX.sym("phi", L + R, K)
     lim_vals, rms_vals = phi_sym[:L, :], phi_sym[L:, :]
     rows = _Rows()
-    # Γ̂ = B x / S (sample-major: the four derivatives of sample 0, then of sample 1, ...).
-    rows.add(ca.vec(lifted_hat - gam_k / ca.DM(scales.lifted)), 0.0, 0.0,
-             [("lifting", k) for k in range(K) for _ in range(4)])
+    if lift:
+        # Γ̂ = B x / S (sample-major: the four derivatives of sample 0, then of sample 1, ...).
+        rows.add(ca.vec(lifted_hat - gam_k / ca.DM(scales.lifted)), 0.0, 0.0,
+                 [("lifting", k) for k in range(K) for _ in range(4)])
     per_row = np.broadcast_to(limit_bound(backoff, tighten), (L, K)).T.ravel()
     kept = np.flatnonzero(np.ones((L, K), bool).T.ravel() if keep is None
                           else np.asarray(keep, bool).T.ravel())
     names = [(lim.name, k) for k in range(K) for lim in limits]
     rows.add(ca.vec(lim_vals)[kept.tolist()], -per_row[kept], per_row[kept],
              [names[i] for i in kept])
-    if R:
+    if R and lift:
         # Running trapezoid sum E_k = E_{k-1} + w_k I_k²/Ī²; E_K <= 1 is the RMS limit.
         prev = ca.horzcat(ca.MX.zeros(R, 1), running[:, :-1])
         rows.add(ca.vec(running - prev - rms_vals * ca.repmat(ca.DM(w_quad).T, R, 1)), 0.0, 0.0,
                  [(lim.name + " quadrature", k) for k in range(K) for lim in rms])
+    elif R:
+        # The trapezoid sum Σ_k w_k I_k²/Ī² <= 1, one row per RMS limit.
+        rows.add(ca.mtimes(rms_vals, ca.DM(w_quad)), -np.inf,
+                 _rms_bound(backoff, rms_tighten, R) ** 2, [(lim.name, -1) for lim in rms])
     for con in timing.constraints():
         rows.add(ca.mtimes(sparse_dm(con.matrix), x_hat) + ca.DM(con.offset) / scales.params,
                  0.0, np.inf, [(con.name, i) for i in range(con.matrix.shape[0])])
@@ -543,7 +568,7 @@ def build_problem(
     g_of_phi = ca.vertcat(*rows.exprs)
     rows_fn = ca.Function("rows", [w, phi_sym], [g_of_phi], ["w", "phi"], ["g"])
     g_expr = rows_fn(w, phi_vals)
-    lbx, ubx = _variable_bounds(timing, scales, K, R, t_f_bounds,
+    lbx, ubx = _variable_bounds(timing, scales, K if lift else 0, R, t_f_bounds,
                                 _rms_bound(backoff, rms_tighten, R))
     lbg, ubg = rows.bounds()
     opts: dict[str, Any] = {"print_time": False, "ipopt": dict(IPOPT_DEFAULTS)}
@@ -558,7 +583,7 @@ def build_problem(
             dynamics, w, rows_fn, g_of_phi, phi_sym, lifted, tf, K
         )
     solver = ca.nlpsol("min_time", "ipopt", {"x": w, "f": tf_hat, "g": g_expr}, opts)
-    point = _point_function(timing, tau, mapped, w_quad, scales, R)
+    point = _point_function(timing, tau, mapped, w_quad, scales, R if lift else 0, lift)
     return Problem(
         timing=timing, dynamics=dynamics, tau=tau, limits=limits, rms=rms, solver=solver,
         lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, labels=rows.labels,
@@ -627,9 +652,11 @@ def _variable_bounds(
     timing: Timing, scales: Scales, K: int, R: int, t_f_bounds: tuple[float, float],
     rms_tight: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Bounds of w = [x̂, t̂_f, Γ̂ (4 per sample), E (R per sample)]."""
-    n = timing.n_params
+    """Bounds of w = [x̂, t̂_f, Γ̂ (4 per sample), E (R per sample)]; K = 0: not lifted."""
     lo, hi = timing.parameter_bounds()
+    if K == 0:
+        return (np.concatenate([lo / scales.params, [t_f_bounds[0] / scales.t_f]]),
+                np.concatenate([hi / scales.params, [t_f_bounds[1] / scales.t_f]]))
     lifted_lo = np.full((4, K), -np.inf)
     lifted_hi = np.full((4, K), np.inf)
     # Table 1's γ >= 0 and γ̇ >= 0 at every sample, and γ <= γ_f, as bounds on the lifted
@@ -643,17 +670,19 @@ def _variable_bounds(
                           lifted_lo.ravel(order="F"), np.full(R * K, -np.inf)])
     ubx = np.concatenate([hi / scales.params, [t_f_bounds[1] / scales.t_f],
                           lifted_hi.ravel(order="F"), running_hi.ravel(order="F")])
-    assert lbx.size == n + 1 + 4 * K + R * K
     return lbx, ubx
 
 
 def _point_function(
     timing: Timing, tau: np.ndarray, mapped: ca.Function, w_quad: np.ndarray, scales: Scales,
-    R: int,
+    R: int, lift: bool = True,
 ) -> ca.Function:
     """``point(x, t_f) -> w``: the scaled unknowns consistent with (x, t_f) in physical units."""
     K = tau.size
     x, tf = ca.MX.sym("x", timing.n_params), ca.MX.sym("t_f")
+    if not lift:
+        return ca.Function("point", [x, tf], [ca.vertcat(x / scales.params, tf / scales.t_f)],
+                           ["x", "t_f"], ["w"])
     gam_k = ca.horzcat(*timing.derivatives(x, tau)).T
     _, rms_at_x = mapped(gam_k[0, :], gam_k[1, :], gam_k[2, :], gam_k[3, :], ca.repmat(tf, 1, K))
     cum = ca.cumsum(rms_at_x * ca.repmat(ca.DM(w_quad).T, R, 1), 1) if R else ca.MX(0, K)

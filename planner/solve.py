@@ -367,8 +367,8 @@ def _solve(
 
     With ``screen``, only the limit rows near their bounds at the start are imposed (SCREEN;
     with ``duals``, also every row its problem imposed). A solution that exceeds a row left
-    out is solved again, warm, with the rows near their bounds there added, so the solution
-    returned meets every limit at every sample.
+    out is solved again from the same start, with the rows near their bounds there added,
+    so the solution returned meets every limit at every sample.
     """
     keep = None if duals is None else duals.problem.keep
     if screen and (duals is None or keep is not None):
@@ -388,7 +388,9 @@ def _solve(
         spent["build"] += solved.build_time_s
         spent["solve"] += solved.solve_time_s
         keep = solved.problem.keep | _screen(solved.problem, solved.x, solved.t_f)
-        solved = _solve_rows(*args, solved.x, solved.t_f, solved, keep)
+        # That solution breaks the rows it exceeds, perhaps by far: start again from the
+        # start, which met them, with them imposed.
+        solved = _solve_rows(*args, x0, t_f0, duals, keep)
     else:
         solved = _solve_rows(*args, solved.x, solved.t_f, None, None)
     return replace(solved, iterations=solved.iterations + spent["iterations"],

@@ -60,6 +60,8 @@ class Timing:
     gamma_end: float = 0.0
     #: Whether the optimiser scales this family's unknowns (planner.problem.Scales).
     scaled: bool = True
+    #: Whether parameter_bounds() keep γ(τ) in [0, γ_f] for every τ (planner.problem.lifts).
+    hull_bounded: ClassVar[bool] = False
     #: What to change when IPOPT does not converge on this family, and the options it names.
     retry_hint: ClassVar[str] = "check that the limits admit a motion"
     retry_options: ClassVar[tuple[str, ...]] = ()
@@ -131,6 +133,8 @@ class BSplineTiming(Timing):
     knots: np.ndarray | None = field(default=None, repr=False)
     name: str = "bspline"
     _spline_memo: tuple | None = field(default=None, init=False, repr=False, compare=False)
+    # Clamped, with control points in [0, γ_f]: γ(τ) lies in their convex hull.
+    hull_bounded: ClassVar[bool] = True
     retry_hint: ClassVar[str] = (
         "more PlanOptions.bspline.control_points or PlanOptions.bspline.max_control_points"
     )
