@@ -85,8 +85,8 @@ def compiled(fn: ca.Function, reverse: bool = False) -> ca.Function:
         return fn
     cc = compiler()
     if cc is None:
-        _warn_once("no C compiler", f"no C compiler found (set CC, or install gcc): the "
-                   f"optimiser's functions are interpreted, which is slower")
+        _warn_once("no C compiler", "no C compiler found (set CC, or install gcc): the "
+                   "optimiser's functions are interpreted, which is slower")
         return fn
     cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
     cg.add(fn)
