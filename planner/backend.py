@@ -1,7 +1,8 @@
 """Elementwise maths that works on numpy arrays and on CasADi symbols alike.
 
 The drive, friction and contact models are written once against these functions, so that the
-optimiser (CasADi) and the verification (numpy) compute exactly the same model.
+optimiser (CasADi) and the verification (numpy) compute exactly the same model. Also: calling a
+CasADi function on numpy arrays directly (:func:`call_numeric`).
 """
 
 from __future__ import annotations
@@ -27,3 +28,27 @@ def tanh(x: Any) -> Any:
 def sqrt(x: Any) -> Any:
     """Square root."""
     return ca.sqrt(x) if is_symbolic(x) else np.sqrt(x)
+
+
+def call_numeric(fn: ca.Function, args: list[np.ndarray]) -> list[np.ndarray]:
+    """Evaluate a CasADi function on numpy arrays, without DM conversions.
+
+    Args:
+        fn: A function with dense inputs and outputs.
+        args: Each input's values, column-major, exactly ``fn.nnz_in(i)`` of them.
+
+    Returns:
+        Each output's values, column-major (reshape with ``order="F"``).
+    """
+    buf, run = fn.buffer()
+    args = [np.ascontiguousarray(a, dtype=float).ravel() for a in args]
+    for i, a in enumerate(args):
+        if a.size != fn.nnz_in(i):
+            raise ValueError(f"{fn.name()}: input {fn.name_in(i)} has {a.size} values, "
+                             f"needs {fn.nnz_in(i)}")
+        buf.set_arg(i, memoryview(a))
+    out = [np.empty(fn.nnz_out(j)) for j in range(fn.n_out())]
+    for j, o in enumerate(out):
+        buf.set_res(j, memoryview(o))
+    run()
+    return out

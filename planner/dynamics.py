@@ -151,9 +151,14 @@ class PathDynamics:
         """
         if backend.is_symbolic(gamma):
             return self.split(self.interpolant(gamma))
-        g = np.atleast_1d(np.asarray(gamma, dtype=float))
-        col = np.array(self.interpolant.map(g.size)(g.reshape(1, -1)))
-        return self.split(col)
+        g = np.atleast_1d(np.asarray(gamma, dtype=float)).ravel()
+        maps = self.cache.setdefault("interpolant_maps", {})
+        if g.size not in maps:
+            if len(maps) >= 8:
+                maps.pop(next(iter(maps)))
+            maps[g.size] = self.interpolant.map(g.size)
+        [col] = backend.call_numeric(maps[g.size], [g])
+        return self.split(col.reshape(self.width, g.size, order="F"))
 
     def nodes(self) -> dict[str, np.ndarray]:
         """The exact table values at the nodes (no interpolation)."""

@@ -20,7 +20,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from planner import codegen
+from planner import backend, codegen
 from planner.dynamics import PathDynamics, evaluate
 from planner.limits import Limit, pointwise_limits, rms_limits
 from planner.timing import Timing, sparse_dm
@@ -321,11 +321,13 @@ class SampledLimits:
             tau: Where (normalised time in [0, 1]).
         """
         d = self.timing.derivatives(x, tau)
+        K = tau.size
         g = np.clip(np.asarray(d[0], dtype=float).ravel(), 0.0, self.timing.gamma_end)
-        lim, sq = _mapped(self.dynamics, tau.size)(
-            g, *[np.asarray(d[r], dtype=float).ravel() for r in (1, 2, 3)], t_f
-        )
-        return np.array(lim).reshape(len(self.limits), tau.size), np.array(sq)
+        lim, sq = backend.call_numeric(_mapped(self.dynamics, K), [
+            g, *[np.asarray(d[r], dtype=float).ravel() for r in (1, 2, 3)], np.full(K, t_f)
+        ])
+        return lim.reshape(len(self.limits), K, order="F"), sq.reshape(len(self.rms), K,
+                                                                      order="F")
 
 
 def sampled_limits(dynamics: PathDynamics, timing: Timing, tau: np.ndarray) -> SampledLimits:

@@ -226,20 +226,28 @@ def locate_peaks(
         return np.zeros(0)
     lo, hi = tau[cols].copy(), tau[cols + 2].copy()
     r = (np.sqrt(5.0) - 1.0) / 2.0
+    every = np.arange(rows.size)
+
+    def values(at: np.ndarray) -> np.ndarray:
+        vals, _ = problem.at(x, t_f, at)
+        return np.abs(vals[rows, every])
+
+    m1, m2 = hi - r * (hi - lo), lo + r * (hi - lo)
+    f1, f2 = values(m1), values(m2)
     for _ in range(PEAK_STEPS):
-        m1, m2 = hi - r * (hi - lo), lo + r * (hi - lo)
-        both = np.concatenate([m1, m2])
-        vals, _ = problem.at(x, t_f, both)
-        f1 = np.abs(vals[rows, np.arange(rows.size)])
-        f2 = np.abs(vals[rows, rows.size + np.arange(rows.size)])
+        # Keep the sub-bracket holding the larger interior value; its other interior point
+        # stays one, so each step evaluates one new point per bracket.
         left = f1 >= f2
-        hi = np.where(left, m2, hi)
-        lo = np.where(left, lo, m1)
+        hi, lo = np.where(left, m2, hi), np.where(left, lo, m1)
+        m1, m2, kept = (np.where(left, hi - r * (hi - lo), m2),
+                        np.where(left, m1, lo + r * (hi - lo)), np.where(left, f1, f2))
+        new = values(np.where(left, m1, m2))
+        f1, f2 = np.where(left, new, kept), np.where(left, kept, new)
     return 0.5 * (lo + hi)
 
 
 def dense_check(
-    problem: SampledLimits, x: np.ndarray, t_f: float, factor: int
+    problem: SampledLimits, x: np.ndarray, t_f: float, factor: int, locate: bool = True
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every limit on a grid `factor` times denser than the problem's samples, plus its peaks.
 
@@ -247,7 +255,8 @@ def dense_check(
     where the samples are (short knot spans, where a long move's rest-to-rest phases are),
     not only on average; a uniform grid of as many points covers the long spans. The grid's
     maxima near their bounds are located in continuous time (locate_peaks) and their τ added
-    to the grid, so a limit exceeded only between grid points is seen.
+    to the grid, so a limit exceeded only between grid points is seen (unless not
+    ``locate``: the grid alone).
 
     Returns:
         (τ grid, normalised pointwise values (limits, K), RMS ratios (rms,)).
@@ -259,7 +268,7 @@ def dense_check(
     tau = np.unique(np.concatenate([tau, samples, uniform]))
     lim, sq = problem.at(x, t_f, tau)
     rms = sq @ quadrature_weights(tau) if sq.size else np.zeros(0)
-    peaks = locate_peaks(problem, x, t_f, tau, lim)
+    peaks = locate_peaks(problem, x, t_f, tau, lim) if locate else np.zeros(0)
     if peaks.size:
         tau = np.unique(np.concatenate([tau, peaks]))
         lim, _ = problem.at(x, t_f, tau)
@@ -647,7 +656,8 @@ def refinement_knots(
         Sorted new knots (possibly empty).
     """
     br = timing.breakpoints()
-    tau, lim, _ = dense_check(solved.problem, solved.x, solved.t_f, check_factor)
+    # Which limits are active where: the grid shows it (its peaks would add nothing).
+    tau, lim, _ = dense_check(solved.problem, solved.x, solved.t_f, check_factor, locate=False)
     act = np.abs(lim) > 1.0 - ACTIVE_MARGIN
     unseen = np.array([isinstance(L.relaxation(), Dropped) for L in solved.problem.limits])
     if profile is not None and not act[unseen].any():

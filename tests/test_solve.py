@@ -392,3 +392,21 @@ def test_a_screened_solve_meets_every_limit_and_matches_the_full_one(scara_dyn):
     active = np.abs(lim) > 1.0 - 1e-4
     assert active.any() and kept[active].all()  # every active row is imposed
     assert len(screened.problem.limits) == len(pointwise_limits(scara_dyn.robot))
+
+
+def test_peaks_are_located_between_grid_points() -> None:
+    # Known smooth limits: |sin| and a narrow Gaussian bump, each peaking between grid points.
+    from planner.solve import locate_peaks
+
+    peaks_at = np.array([0.3127, 0.70011])
+
+    class Known:
+        def at(self, x, t_f, tau):
+            tau = np.asarray(tau)
+            return np.vstack([np.sin(np.pi * tau / (2 * peaks_at[0])) * (tau < 0.5),
+                              np.exp(-((tau - peaks_at[1]) / 0.01) ** 2)]), np.zeros((0, tau.size))
+
+    tau = np.linspace(0.0, 1.0, 101)
+    lim, _ = Known().at(None, 1.0, tau)
+    found = np.sort(locate_peaks(Known(), None, 1.0, tau, lim))
+    np.testing.assert_allclose(found, peaks_at, rtol=0, atol=1e-6)
