@@ -81,52 +81,103 @@ def compiled(fn: ca.Function, reverse: bool = False) -> ca.Function:
     Returns:
         A CasADi external with fn's name, inputs and outputs, or fn.
     """
-    if not enabled():
-        return fn
-    cc = compiler()
-    if cc is None:
-        _warn_once("no C compiler", "no C compiler found (set CC, or install gcc): the "
-                   "optimiser's functions are interpreted, which is slower")
-        return fn
-    cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
-    cg.add(fn)
-    if reverse:
-        cg.add(fn.reverse(1))
-    source = cg.dump()
-    key = hashlib.sha256(
-        "\n".join([source, cc, " ".join(FLAGS), ca.__version__]).encode()
-    ).hexdigest()[:24]
-    if key in _loaded:
-        return _loaded[key]
-    lib = cache_dir() / f"{fn.name()}_{key}.so"
-    try:
-        if not lib.exists():
-            _build(cc, source, lib)
-        ext = ca.external(fn.name(), str(lib))
-        _check_same(fn, ext)
-    except (OSError, RuntimeError, ValueError, subprocess.SubprocessError) as exc:
-        _warn_once(str(type(exc).__name__), f"compiling '{fn.name()}' with {cc} failed "
-                   f"({_first_line(exc)}): it is interpreted, which is slower; set "
-                   f"{ENV_SWITCH}=0 to skip compiling, or check {lib.parent}")
-        return fn
-    _loaded[key] = ext
-    return ext
+    return Compilation(fn, reverse).result()
 
 
-def _build(cc: str, source: str, lib: Path) -> None:
-    """Compile C source into the shared library ``lib``, atomically (concurrent plans)."""
-    start = time.perf_counter()
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
-        src = Path(tmp) / "fn.c"
+class Compilation:
+    """A compiled copy of a function on its way: the compiler runs in the background.
+
+    Starting several compilations before asking for their results runs the compilers side by
+    side, and alongside whatever this process does meanwhile. See :func:`compiled`.
+
+    Args:
+        fn: The function.
+        reverse: Also compile its reverse derivative (see :func:`compiled`).
+    """
+
+    def __init__(self, fn: ca.Function, reverse: bool = False) -> None:
+        self.fn = fn
+        self._done: ca.Function | None = None
+        self._proc: subprocess.Popen | None = None
+        self._tmp: tempfile.TemporaryDirectory | None = None
+        self._started = time.perf_counter()
+        if not enabled():
+            self._done = fn
+            return
+        self.cc = compiler()
+        if self.cc is None:
+            _warn_once("no C compiler", "no C compiler found (set CC, or install gcc): the "
+                       "optimiser's functions are interpreted, which is slower")
+            self._done = fn
+            return
+        cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
+        cg.add(fn)
+        if reverse:
+            cg.add(fn.reverse(1))
+        source = cg.dump()
+        self.key = hashlib.sha256(
+            "\n".join([source, self.cc, " ".join(FLAGS), ca.__version__]).encode()
+        ).hexdigest()[:24]
+        self.lib = cache_dir() / f"{fn.name()}_{self.key}.so"
+        if self.key in _loaded:
+            self._done = _loaded[self.key]
+        elif not self.lib.exists():
+            try:
+                self._start(source)
+            except OSError as exc:
+                self._fail(exc)
+
+    def _start(self, source: str) -> None:
+        """Write the source and start the compiler on it."""
+        self.lib.parent.mkdir(parents=True, exist_ok=True)
+        self._tmp = tempfile.TemporaryDirectory(dir=self.lib.parent)
+        src = Path(self._tmp.name) / "fn.c"
         src.write_text(source)
-        out = Path(tmp) / lib.name
-        proc = subprocess.run([cc, *FLAGS, str(src), "-o", str(out)], capture_output=True,
-                              text=True, timeout=COMPILE_TIMEOUT_S, check=False)
-        if proc.returncode != 0:
-            raise RuntimeError(f"exit {proc.returncode}: {proc.stderr.strip()[:300]}")
-        os.replace(out, lib)
-    log.info("compiled %s in %.2f s", lib.name, time.perf_counter() - start)
+        self._out = Path(self._tmp.name) / self.lib.name
+        self._proc = subprocess.Popen([self.cc, *FLAGS, str(src), "-o", str(self._out)],
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                      text=True)
+
+    def result(self) -> ca.Function:
+        """The compiled copy (waiting for the compiler), or the function itself."""
+        if self._done is not None:
+            return self._done
+        try:
+            if self._proc is not None:
+                self._finish()
+            ext = ca.external(self.fn.name(), str(self.lib))
+            _check_same(self.fn, ext)
+        except (OSError, RuntimeError, ValueError, subprocess.SubprocessError) as exc:
+            return self._fail(exc)
+        _loaded[self.key] = self._done = ext
+        return ext
+
+    def _finish(self) -> None:
+        """Wait for the compiler; move the library into the cache (atomically: other plans)."""
+        assert self._proc is not None and self._tmp is not None
+        try:
+            _, err = self._proc.communicate(timeout=COMPILE_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.communicate()
+            raise
+        finally:
+            code = self._proc.returncode
+            self._proc = None
+        try:
+            if code != 0:
+                raise RuntimeError(f"exit {code}: {err.strip()[:300]}")
+            os.replace(self._out, self.lib)
+        finally:
+            self._tmp.cleanup()
+        log.info("compiled %s in %.2f s", self.lib.name, time.perf_counter() - self._started)
+
+    def _fail(self, exc: BaseException) -> ca.Function:
+        _warn_once(str(type(exc).__name__), f"compiling '{self.fn.name()}' with {self.cc} "
+                   f"failed ({_first_line(exc)}): it is interpreted, which is slower; set "
+                   f"{ENV_SWITCH}=0 to skip compiling, or check {self.lib.parent}")
+        self._done = self.fn
+        return self.fn
 
 
 def _check_same(fn: ca.Function, ext: ca.Function) -> None:

@@ -204,9 +204,10 @@ class TaskMap:
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """A × b of two 3-vectors (np.cross's generality costs ~40 µs a call, per node here)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+    """A × b of two 3-vectors (np.cross's generality costs far more, per node here)."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def motion_matrix(a: np.ndarray, nv: int) -> np.ndarray:
@@ -230,20 +231,21 @@ def _frame_motion(
     acceleration derivatives). For the point p, a_p = a_o + α × p + ω × v_p, hence
     j_p = ȧ_o + α̇ × p + 2 α × v_p + ω × a_p.
     """
+    # The derivatives' pass also leaves the joints' placements, velocities and accelerations
+    # at (q, q̇, q̈) in data, as forwardKinematics would.
     pin.computeForwardKinematicsDerivatives(model, data, q, qd, qdd)
-    _, a_dq, a_dv, a_da = (
-        motion_matrix(m, model.nv)
-        for m in pin.getFrameAccelerationDerivatives(model, data, fid, WORLD)
-    )
-    pin.forwardKinematics(model, data, q, qd, qdd)
+    _, a_dq, a_dv, a_da = pin.getFrameAccelerationDerivatives(model, data, fid, WORLD)
     pin.updateFramePlacements(model, data)
     p = data.oMf[fid].translation.copy()
-    v = pin.getFrameVelocity(model, data, fid, LWA)
-    a = pin.getFrameAcceleration(model, data, fid, LWA)
-    acc = a.linear + _cross(v.angular, v.linear)
-    ds = a_dq @ qd + a_dv @ qdd + a_da @ qddd
-    jerk = ds[:3] + _cross(ds[3:], p) + 2 * _cross(a.angular, v.linear) + _cross(v.angular, acc)
-    return p, v.linear.copy(), acc, np.concatenate([jerk, ds[3:]])
+    v = pin.getFrameVelocity(model, data, fid, LWA).vector
+    a = pin.getFrameAcceleration(model, data, fid, LWA).vector
+    w, v_lin, alpha = v[3:], v[:3], a[3:]
+    acc = a[:3] + _cross(w, v_lin)
+    ds = np.reshape(a_dq, (6, -1)) @ qd + np.reshape(a_dv, (6, -1)) @ qdd
+    if qddd.any():
+        ds += np.reshape(a_da, (6, -1)) @ qddd
+    jerk = ds[:3] + _cross(ds[3:], p) + _cross(alpha, 2.0 * v_lin) + _cross(w, acc)
+    return p, v_lin, acc, np.concatenate([jerk, ds[3:]])
 
 
 def tool_motion(

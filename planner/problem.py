@@ -184,7 +184,7 @@ def numeric_limits_at_sample(dynamics: PathDynamics) -> ca.Function:
     cache = dynamics.cache
     if "numeric_limits_at_sample" not in cache:
         model, symbolic = sample_functions(dynamics)
-        fast = codegen.compiled(model, reverse=True)
+        fast = _compiled(dynamics, "drive_model")
         cache["numeric_limits_at_sample"] = (
             symbolic if fast is model else limits_at_sample(dynamics, fast)
         )
@@ -205,17 +205,49 @@ def sample_derivatives(dynamics: PathDynamics) -> dict[str, ca.Function]:
         ``phi(T, dT, ddT, g1, g2, g3, t_f) -> (phi, jac)`` with jac = dφ/dz, (L+R) × 5;
         ``phi_hessian(T, dT, ddT, g1, g2, g3, t_f, nu) -> hess``, d²(νᵀφ)/dz², 5 × 5.
     """
+    sym = _symbolic_derivatives(dynamics)
+    # Compiled (planner.codegen): their derivatives are never asked for.
+    return {"tables_at": sym["tables_at"], "phi": _compiled(dynamics, "phi"),
+            "phi_hessian": _compiled(dynamics, "phi_hessian")}
+
+
+def start_compiling(dynamics: PathDynamics) -> None:
+    """Start compiling the per-sample functions of this path in the background (codegen).
+
+    The drive model (with its reverse derivative, see :func:`numeric_limits_at_sample`) and
+    :func:`sample_derivatives`' φ and its Hessian. Called before work that does not need
+    them (the bound), the compilers run alongside it; the functions' first use waits.
+    """
     cache = dynamics.cache
-    if "phi" in cache:
-        return {k: cache[k] for k in ("tables_at", "phi", "phi_hessian")}
+    if "compilations" not in cache:
+        model, _ = sample_functions(dynamics)
+        sym = _symbolic_derivatives(dynamics)
+        cache["compilations"] = {
+            "drive_model": codegen.Compilation(model, reverse=True),
+            "phi": codegen.Compilation(sym["phi"]),
+            "phi_hessian": codegen.Compilation(sym["phi_hessian"]),
+        }
+
+
+def _compiled(dynamics: PathDynamics, name: str) -> ca.Function:
+    """The compiled copy of one of :func:`start_compiling`'s functions (or the function)."""
+    start_compiling(dynamics)
+    return dynamics.cache["compilations"][name].result()
+
+
+def _symbolic_derivatives(dynamics: PathDynamics) -> dict[str, ca.Function]:
+    """:func:`sample_derivatives`' functions before compilation, built once per path."""
+    cache = dynamics.cache
+    if "symbolic_derivatives" in cache:
+        return cache["symbolic_derivatives"]
     model, _ = sample_functions(dynamics)
     width = dynamics.width
     gam = ca.MX.sym("gamma")
     t0 = dynamics.interpolant(gam)
     t1 = ca.jacobian(t0, gam)
     t2 = ca.jacobian(t1, gam)
-    cache["tables_at"] = ca.Function("tables_at", [gam], [t0, t1, t2], ["gamma"],
-                                     ["tables", "d_tables", "dd_tables"])
+    tables_at = ca.Function("tables_at", [gam], [t0, t1, t2], ["gamma"],
+                            ["tables", "d_tables", "dd_tables"])
     T = [ca.SX.sym(n, width) for n in ("tables", "d_tables", "dd_tables")]
     delta, g1, g2, g3, tf = (ca.SX.sym(n) for n in ("delta", "g1", "g2", "g3", "t_f"))
     lim, sq = model(T[0] + T[1] * delta + T[2] * (delta**2 / 2), g1, g2, g3, tf)
@@ -227,12 +259,14 @@ def sample_derivatives(dynamics: PathDynamics) -> dict[str, ca.Function]:
     phi, jac, hess = (ca.substitute(e, delta, 0.0) for e in (phi, jac, hess))
     names = ["tables", "d_tables", "dd_tables", "gamma_tau", "gamma_tautau", "gamma_taututau",
              "t_f"]
-    # Compiled (planner.codegen): their derivatives are never asked for.
-    cache["phi"] = codegen.compiled(ca.Function(
-        "phi", [*T, g1, g2, g3, tf], [phi, ca.densify(jac)], names, ["phi", "jac"]))
-    cache["phi_hessian"] = codegen.compiled(ca.Function(
-        "phi_hessian", [*T, g1, g2, g3, tf, nu], [ca.densify(hess)], [*names, "nu"], ["hess"]))
-    return {k: cache[k] for k in ("tables_at", "phi", "phi_hessian")}
+    cache["symbolic_derivatives"] = {
+        "tables_at": tables_at,
+        "phi": ca.Function("phi", [*T, g1, g2, g3, tf], [phi, ca.densify(jac)], names,
+                           ["phi", "jac"]),
+        "phi_hessian": ca.Function("phi_hessian", [*T, g1, g2, g3, tf, nu],
+                                   [ca.densify(hess)], [*names, "nu"], ["hess"]),
+    }
+    return cache["symbolic_derivatives"]
 
 
 def _block_columns(K: int) -> tuple[list[int], list[int]]:
@@ -341,11 +375,11 @@ def sampled_limits(dynamics: PathDynamics, timing: Timing, tau: np.ndarray) -> S
 class Problem(SampledLimits):
     """A built minimum-time problem, ready for IPOPT.
 
-    The unknowns are w = [x̂, t̂_f, Γ̂, E], all scaled (see :class:`Scales`): the timing
-    parameters, the final time, the lifted γ-derivatives at the samples (4 per sample) and,
-    per RMS limit, the running quadrature of I²/Ī_c² (one per sample). Lifting keeps every
-    constraint row and column sparse, so that CasADi's coloured Jacobian and Hessian cost
-    grows linearly with the samples.
+    The unknowns are w = [x̂, t̂_f], all scaled (see :class:`Scales`): the timing parameters
+    and the final time; for a family that :func:`lifts`, also the lifted γ-derivatives at the
+    samples Γ̂ (4 per sample, with the bounds that keep the tables' lookups on the path) and,
+    per RMS limit, the running quadrature E of I²/Ī_c² (one per sample). Unlifted, an RMS
+    limit is one row, the quadrature itself.
 
     Attributes (besides :class:`SampledLimits`'):
         solver: The CasADi ``nlpsol`` (IPOPT).

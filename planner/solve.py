@@ -32,6 +32,7 @@ from planner.problem import (
     limit_bound,
     quadrature_weights,
     sampled_limits,
+    start_compiling,
 )
 from planner.result import LimitResult, Plan
 from planner.robot import Robot
@@ -933,6 +934,7 @@ def plan(
     path = path or default_path(robot)
     dyn = dynamics or prepare(robot, path, opts, progress)
     check_at_rest(dyn.tables, dyn.robot, dyn.gamma)
+    start_compiling(dyn)  # the compilers run while the bound is computed
     warnings: list[str] = []
     # The bound comes first: its TOPP-RA profile tells the B-spline refinement where the
     # plan loses time. A failing bound never stops the plan (it is reported with it).

@@ -49,6 +49,7 @@ import toppra.constraint
 import yaml
 
 import planner
+from planner import codegen
 from planner.bound import TablePath, profile_time
 from planner.joint_paths import read_csv
 from planner.solve import BSplineOptions, default_path
@@ -540,6 +541,8 @@ def run_benchmarks(cfg: Config) -> Results:
     cpu0, wall0, busy0 = time.process_time(), time.perf_counter(), machine_busy_s()
     with tempfile.TemporaryDirectory(prefix="bench-") as name:
         tmp = Path(name)
+        # An empty cache of compiled functions: each robot's first plan compiles them.
+        os.environ[codegen.ENV_CACHE] = str(tmp / "compiled")
         res.arms = run_arms(cfg, tmp)
         res.rss_mib["1. plan() vs toppra"] = max_rss_mib()
         res.rails = run_rails(cfg, tmp)
@@ -569,6 +572,15 @@ def _read(path: str) -> str:
         return ""
 
 
+def _first_line(cmd: list[str]) -> str:
+    """The first line a command prints, or '?' if it cannot run."""
+    try:
+        out = subprocess.run(cmd, capture_output=True, text=True, check=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return "?"
+    return (out.stdout.strip().splitlines() or ["?"])[0]
+
+
 def _git(*args: str) -> str:
     try:
         out = subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True,
@@ -596,6 +608,10 @@ def machine() -> list[tuple[str, str]]:
         except importlib.metadata.PackageNotFoundError:
             rows.append((pkg, "not installed"))
     rows.append(("IPOPT", "CasADi's bundled build, its default linear solver (MUMPS)"))
+    cc = codegen.compiler()
+    rows.append(("C compiler", "none: the functions are interpreted" if cc is None else
+                 f"`{cc}` ({_first_line([cc, '--version'])}), `{' '.join(codegen.FLAGS)}`; "
+                 "its cache starts empty" if codegen.enabled() else "off (PLANNER_CODEGEN=0)"))
     modified = [line for line in _git("status", "--porcelain").splitlines()
                 if line and not line.startswith("??")]
     rows.append(("commit", _git("rev-parse", "--short", "HEAD")
@@ -699,10 +715,10 @@ def machine_section(res: Results) -> list[str]:
 def _arm_time_row(a: ArmResult) -> list[str]:
     runs = a.plans
     if ok_plan(runs) is None:
-        return [a.name, a.path, fmt(runs.wall_s), fmt(runs.cpu_s), *["–"] * (len(PHASES) + 1),
-                str(runs.n)]
+        return [a.name, a.path, fmt(runs.wall_s), fmt(runs.wall[0]), fmt(runs.cpu_s),
+                *["–"] * (len(PHASES) + 1), str(runs.n)]
     cols = [*PHASES[:3], "dense check", *PHASES[3:]]
-    return [a.name, a.path, fmt(runs.wall_s), fmt(runs.cpu_s),
+    return [a.name, a.path, fmt(runs.wall_s), fmt(runs.wall[0]), fmt(runs.cpu_s),
             *[fmt(phase(runs, k)) for k in cols], str(runs.n)]
 
 
@@ -757,9 +773,11 @@ def arms_section(res: Results) -> list[str]:
         "`verify {ok}`, the independent check; *simulation*: `simulate`; *other*: after the "
         "last report; if the bound fails there is no `bound` report and its time falls into "
         "optimisation). *dense check* is the dense check's share of optimisation. Medians per "
-        "phase, so they need not add up to the median wall time.",
-        table(["robot", "path", "wall s", "CPU s", *PHASES[:3], "dense check", *PHASES[3:],
-               "runs"],
+        "phase, so they need not add up to the median wall time. *first run* is the first "
+        "repetition's wall time: it also compiles the robot's per-sample functions "
+        "(planner.codegen; the cache starts empty), which the later runs load.",
+        table(["robot", "path", "wall s", "first run s", "CPU s", *PHASES[:3], "dense check",
+               *PHASES[3:], "runs"],
               [_arm_time_row(a) for a in arms]),
         "What the plans found (last successful run): final control points, IPOPT iterations "
         "over all solves (`plan.iterations`), t_f, the lower bound (`plan.lower_bound`), "

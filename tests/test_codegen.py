@@ -8,6 +8,7 @@ compiler against each other.
 from __future__ import annotations
 
 import logging
+import subprocess
 from pathlib import Path
 
 import casadi as ca
@@ -66,7 +67,7 @@ def test_compiled_functions_match_the_interpreter(
             x, y = np.array(x), np.array(y)
             assert np.abs(x).max() > 0
             np.testing.assert_allclose(y, x, rtol=1e-12, atol=1e-12 * np.abs(x).max())
-    assert sorted(p.name.split("_")[0] for p in cache.iterdir()) == ["phi", "phi"]
+    assert {"phi", "phi_hessian"} <= {p.name.rsplit("_", 1)[0] for p in cache.iterdir()}
 
 
 @needs_compiler
@@ -74,13 +75,17 @@ def test_libraries_are_cached_across_processes(
     cache: Path, scara: Robot, scara_jp: JointPath, scara_dyn: PathDynamics,
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    numeric_limits_at_sample(fresh(scara, scara_jp, scara_dyn.tables))
+    dyn = fresh(scara, scara_jp, scara_dyn.tables)
+    numeric_limits_at_sample(dyn)  # starts all three compilers, waits for the drive model's
+    sample_derivatives(dyn)  # waits for the other two
     libs = sorted(cache.iterdir())
-    assert [p.name.split("_")[0] for p in libs] == ["drive"]
+    assert sorted(p.name.rsplit("_", 1)[0] for p in libs) == ["drive_model", "phi",
+                                                              "phi_hessian"]
     # A later process: nothing loaded, the library on disk. It is loaded, not compiled.
     monkeypatch.setattr(codegen, "_loaded", {})
     built: list[Path] = []
-    monkeypatch.setattr(codegen, "_build", lambda cc, src, lib: built.append(lib))
+    monkeypatch.setattr(codegen.Compilation, "_start",
+                        lambda self, source: built.append(self.lib))
     numeric_limits_at_sample(fresh(scara, scara_jp, scara_dyn.tables))
     assert built == [] and sorted(cache.iterdir()) == libs
     [loaded] = codegen._loaded.values()
@@ -97,7 +102,9 @@ def test_a_foreign_library_is_not_trusted(cache: Path) -> None:
     other = ca.Function("probe", [x], [ca.cos(x) * x[0]], ["x"], ["y"])
     cg = ca.CodeGenerator("probe.c", {"with_header": False})
     cg.add(other)
-    codegen._build(codegen.compiler(), cg.dump(), lib)
+    src = cache / "other.c"
+    src.write_text(cg.dump())
+    subprocess.run([codegen.compiler(), *codegen.FLAGS, str(src), "-o", str(lib)], check=True)
     codegen._loaded.clear()
     assert codegen.compiled(fn) is fn
 
