@@ -351,7 +351,7 @@ def write_outputs(plan: Plan, traj: Trajectory, args: argparse.Namespace, stagin
     if not args.no_plots:
         from planner import plots
 
-        plots.write_figures(plan, traj, staging)
+        plots.write_figures(plan, traj, staging, workers=plots.FIGURE_WORKERS)
     if args.html:
         from planner import viewer
 

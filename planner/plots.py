@@ -364,8 +364,7 @@ def _rms_line(ax: Axes, t: np.ndarray, current: np.ndarray, bound: float | None)
     return f"\nRMS {rms:.4g} A, RMS limit {bound:.4g} A"
 
 
-#: Figures render in up to this many forked processes (one a figure, at most one a core); 1,
-#: or a platform without ``fork``, renders them one after another in this process.
+#: Forked processes the command line renders its figures in (at most one a core).
 FIGURE_WORKERS = 2
 
 #: What a forked worker renders: set just before the pool forks, read by _render_one.
@@ -384,27 +383,28 @@ def _render_one(i: int) -> Path:
     return _makers()[i](plan, traj, out_dir / FIGURES[i])
 
 
-def write_figures(plan: Plan, traj: Trajectory, out_dir: Path,
-                  workers: int | None = None) -> list[Path]:
+def write_figures(plan: Plan, traj: Trajectory, out_dir: Path, workers: int = 1) -> list[Path]:
     """Write every figure of a plan into a folder.
 
     Rendering dominates (matplotlib draws every panel's text and lines), and the figures are
-    independent, so they render in forked worker processes, which see the plan without
-    pickling it; the files are the same as those rendered here.
+    independent, so with ``workers`` > 1 they render in forked processes, which see the plan
+    without pickling it; the files are the same as those rendered here. Fork only from a
+    process without other threads at work (the command line): a lock another thread holds
+    at the fork stays held in the child.
 
     Args:
         plan: The plan.
         traj: The plan sampled in time (s).
         out_dir: The folder (must exist).
-        workers: Processes to render in (default FIGURE_WORKERS, at most the CPU count).
+        workers: Processes to render in (at most the CPU count); 1, or a platform without
+            ``fork``, renders them one after another in this process.
 
     Returns:
         The PNG files written, in FIGURES order.
     """
     global _JOB
     out_dir = Path(out_dir)
-    workers = min(FIGURE_WORKERS if workers is None else workers, os.cpu_count() or 1,
-                  len(FIGURES))
+    workers = min(workers, os.cpu_count() or 1, len(FIGURES))
     if workers > 1 and "fork" in multiprocessing.get_all_start_methods():
         # The drive and joint figures have the most panels: they go first.
         order = [4, 2, 1, 3, 0]

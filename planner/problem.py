@@ -280,14 +280,11 @@ def _block_jacobian(jm: ca.MX, K: int, m: int) -> ca.MX:
     z_all = [γ-derivatives of every sample (4K, sample-major), t_f]; φ stacked per sample.
     """
     lifted_cols, tf_cols = _block_columns(K)
-    colind, rows = [0], []
-    for k in range(K):
-        for _ in range(4):
-            rows.extend(range(k * m, (k + 1) * m))
-            colind.append(len(rows))
-    rows.extend(range(K * m))
-    colind.append(len(rows))
-    sp = ca.Sparsity(K * m, 4 * K + 1, colind, rows)
+    # Column 4k + r holds sample k's m rows; the last (t_f) column every row.
+    rows = np.concatenate([np.repeat(np.arange(K * m).reshape(K, 1, m), 4, axis=1).ravel(),
+                           np.arange(K * m)])
+    colind = np.concatenate([np.arange(4 * K + 1) * m, [8 * K * m // 2 + K * m]])
+    sp = ca.Sparsity(K * m, 4 * K + 1, colind.tolist(), rows.tolist())
     nz = ca.vertcat(ca.vec(jm[:, lifted_cols]), ca.vec(jm[:, tf_cols]))
     return ca.MX(sp, nz)
 
@@ -295,14 +292,13 @@ def _block_jacobian(jm: ca.MX, K: int, m: int) -> ca.MX:
 def _block_hessian(hm: ca.MX, K: int) -> ca.MX:
     """d²(νᵀφ)/dz_all² as a sparse symmetric MX from the per-sample 5 × 5 blocks ``hm``."""
     lifted_cols, tf_cols = _block_columns(K)
-    colind, rows = [0], []
-    for k in range(K):
-        for _ in range(4):
-            rows.extend([4 * k, 4 * k + 1, 4 * k + 2, 4 * k + 3, 4 * K])
-            colind.append(len(rows))
-    rows.extend(range(4 * K + 1))
-    colind.append(len(rows))
-    sp = ca.Sparsity(4 * K + 1, 4 * K + 1, colind, rows)
+    # Column 4k + r: sample k's four derivatives and t_f; the last (t_f) column every row.
+    block = np.append(np.zeros(4, int), 4 * K)[None, :] + np.append(np.arange(4), 0)[None, :]
+    per_sample = block + np.append(4 * np.ones(4, int), 0)[None, :] * np.arange(K)[:, None]
+    rows = np.concatenate([np.repeat(per_sample[:, None, :], 4, axis=1).ravel(),
+                           np.arange(4 * K + 1)])
+    colind = np.append(np.arange(4 * K + 1) * 5, 20 * K + 4 * K + 1)
+    sp = ca.Sparsity(4 * K + 1, 4 * K + 1, colind.tolist(), rows.tolist())
     nz = ca.vertcat(ca.vec(hm[:, lifted_cols]), ca.vec(hm[:4, tf_cols]),
                     ca.sum2(hm[4, tf_cols]))
     return ca.MX(sp, nz)
@@ -487,10 +483,13 @@ class _Rows:
 def problem_scales(timing: Timing, tau: np.ndarray, t_ref: float) -> Scales:
     """Scales of the unknowns: γ_f, the reference time, the basis rows' reach (see Scales).
 
-    All ones for a family that is not to be scaled (Timing.scaled).
+    All ones for a family that is not to be scaled (Timing.scaled); no lifted scales for one
+    that is not lifted (:func:`lifts`).
     """
     if not timing.scaled:
         return Scales(params=1.0, t_f=1.0, lifted=np.ones((4, tau.size)))
+    if not lifts(timing):
+        return Scales(params=timing.gamma_end, t_f=float(t_ref), lifted=np.ones((4, 0)))
     reach = timing.derivative_reach(tau)  # (4, K): largest |γ^(r)(τ_k)| per unit γ_f
     lifted = np.maximum(reach, 1e-9 * reach.max(axis=1, keepdims=True)) * timing.gamma_end
     return Scales(params=timing.gamma_end, t_f=float(t_ref), lifted=lifted)
@@ -585,9 +584,9 @@ def build_problem(
     per_row = np.broadcast_to(limit_bound(backoff, tighten), (L, K)).T.ravel()
     kept = np.flatnonzero(np.ones((L, K), bool).T.ravel() if keep is None
                           else np.asarray(keep, bool).T.ravel())
-    names = [(lim.name, k) for k in range(K) for lim in limits]
+    lim_names = [lim.name for lim in limits]
     rows.add(ca.vec(lim_vals)[kept.tolist()], -per_row[kept], per_row[kept],
-             [names[i] for i in kept])
+             [(lim_names[i % L], i // L) for i in kept.tolist()])
     if R and lift:
         # Running trapezoid sum E_k = E_{k-1} + w_k I_k²/Ī²; E_K <= 1 is the RMS limit.
         prev = ca.horzcat(ca.MX.zeros(R, 1), running[:, :-1])

@@ -563,11 +563,14 @@ def _check_and_fix(
     (``make_tau(all new samples)``; the paper's method, whose m samples stay as the paper
     has them). Without, the samples stay and the two around each peak are held lower by the
     peak's excess (tighten_at_peaks): the problem keeps its size and its rows stay distinct,
-    so the warm re-solve is short. Once the excess is small (the overshoot between samples
-    of a smooth profile), every sampled limit is also tightened by twice the excess seen,
-    which costs a relative 1e-5 or so of t_f and ends the chase of ever smaller peaks. The
-    check holds every limit CHECK_MARGIN inside its bound, so the first solution, which rides
-    its limits at the samples, is always re-solved once.
+    so the warm re-solve is short. Where the peaks move with the solution and part of the
+    excess comes back round after round, the tightening is scaled up to sum that series
+    (_acceleration). Once the excess is small (the overshoot between samples of a smooth
+    profile), every sampled limit is also tightened by twice the excess seen, which costs a
+    relative 1e-4 or so of t_f and ends the chase of ever smaller peaks (the first re-solve
+    anticipates a hundredth of its excess this way, ANTICIPATE). The check holds every limit
+    CHECK_MARGIN inside its bound, so the first solution, which rides its limits at the
+    samples, is always re-solved once.
 
     Returns:
         The final solve, its limits on the dense grid, and the re-solves' totals
@@ -579,6 +582,7 @@ def _check_and_fix(
     tighten = np.zeros((len(solved.problem.limits), solved.problem.tau.size))
     rms_tighten = np.zeros(len(solved.problem.rms))
     totals = {"iterations": 0, "build": 0.0, "solve": 0.0}
+    last_worst = np.inf
     for round_ in range(opts.max_check_rounds + 1):
         problem = solved.problem
         tau, lim, rms = dense_check(problem, solved.x, solved.t_f, opts.check_factor)
@@ -609,9 +613,12 @@ def _check_and_fix(
             samples = make_tau(extra)
             tighten = None
         else:
-            tighten += tighten_at_peaks(samples, tau, lim, opts.feasibility_tolerance)
+            step = tighten_at_peaks(samples, tau, lim, opts.feasibility_tolerance)
+            tighten += step * _acceleration(worst, last_worst)
         if round_ >= 1 and worst < 1e-4:
             backoff = max(backoff, CHECK_MARGIN + 2.0 * worst)
+        elif round_ == 0 and make_tau is None:
+            backoff = max(backoff, CHECK_MARGIN + min(ANTICIPATE * worst, 1e-4))
         log.info("dense check: excess %.3g; %d samples, backoff %.2g", worst, samples.size,
                  backoff)
         same = samples is problem.tau  # only bounds change: the duals carry over
@@ -622,6 +629,7 @@ def _check_and_fix(
         totals["iterations"] += solved.iterations
         totals["build"] += solved.build_time_s
         totals["solve"] += solved.solve_time_s
+        last_worst = worst
     i = int(np.argmax(np.max(np.abs(lim), axis=0)))
     raise SolverError(
         f"plan fails the dense-grid check after {opts.max_check_rounds} rounds: a limit is "
@@ -629,6 +637,23 @@ def _check_and_fix(
         "samples_per_span",
         status="dense check failed",
     )
+
+
+#: The first re-solve also holds every sample back by this share of the peaks' excess (at
+#: most 1e-4): holding the samples around each peak lower leaves about a hundredth of it, as
+#: the peaks move with the solution, which would take a re-solve of its own.
+ANTICIPATE = 0.01
+
+
+def _acceleration(worst: float, last: float) -> float:
+    """Factor on this round's peak tightening, from how much the last one took off.
+
+    Each round's tightening removes most of the excess, but where the peaks move with the
+    solution a share ρ = worst / last comes back every round (a linear fixed-point
+    iteration); adding 1 / (1 − ρ) times the step sums that geometric series at once.
+    """
+    rho = worst / last if np.isfinite(last) and last > 0 else 0.0
+    return 1.0 / (1.0 - min(max(rho, 0.0), 0.75))
 
 
 #: Share of the plan's time lost against the bound's profile whose spans are split per round.

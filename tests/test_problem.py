@@ -4,7 +4,9 @@ IPOPT gets the constraint Jacobian and the Lagrangian's Hessian assembled from p
 derivatives (``problem.sample_derivatives``). The oracle is CasADi's algorithmic
 differentiation of the same constraints through the interpolant (the problem built with
 ``EXACT_SAMPLE_DERIVATIVES`` off), at a random point with random multipliers, on the SCARA
-(drives, friction, contact, RMS currents) with some limit rows screened out.
+(drives, friction, contact, RMS currents) with some limit rows screened out; in both
+formulations, the B-spline's own (rows in the control points) and the lifted one (the samples'
+γ-derivatives as unknowns, the paper family's).
 """
 
 from __future__ import annotations
@@ -29,8 +31,11 @@ def _functions(dyn, exact: bool, keep: np.ndarray | None, monkeypatch) -> tuple:
     return prob, w, prob.solver.get_function("nlp_jac_g"), prob.solver.get_function("nlp_hess_l")
 
 
+@pytest.mark.parametrize("lifted", [False, True])
 @pytest.mark.parametrize("screened", [False, True])
-def test_assembled_jacobian_and_hessian_equal_casadis_own(scara_dyn, monkeypatch, screened):
+def test_assembled_jacobian_and_hessian_equal_casadis_own(scara_dyn, monkeypatch, screened,
+                                                           lifted):
+    monkeypatch.setattr(problem_module, "LIFT", lifted)
     rng = np.random.default_rng(3)
     n_limits = len(problem_module.pointwise_limits(scara_dyn.robot))
     K = bspline_samples(BSplineTiming(scara_dyn.gamma_end, 14, 5), 4).size
@@ -39,6 +44,8 @@ def test_assembled_jacobian_and_hessian_equal_casadis_own(scara_dyn, monkeypatch
     auto, w_auto, jac_auto, hess_auto = _functions(scara_dyn, False, keep, monkeypatch)
     assert exact.rms and np.array_equal(w, w_auto)
     assert exact.n_constraints == auto.n_constraints
+    n = exact.timing.n_params + 1
+    assert w.size == (n + (4 + len(exact.rms)) * exact.tau.size if lifted else n)
     # Away from the start: perturb the iterate by 5 % and draw random multipliers.
     w = w * (1.0 + 0.05 * rng.standard_normal(w.size))
     lam_g = rng.standard_normal(exact.n_constraints)

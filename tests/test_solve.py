@@ -410,3 +410,20 @@ def test_peaks_are_located_between_grid_points() -> None:
     lim, _ = Known().at(None, 1.0, tau)
     found = np.sort(locate_peaks(Known(), None, 1.0, tau, lim))
     np.testing.assert_allclose(found, peaks_at, rtol=0, atol=1e-6)
+
+
+def test_peak_tightening_sums_the_excess_that_keeps_coming_back() -> None:
+    # A fixed-point iteration where a share rho of each step's excess returns: steps scaled
+    # by _acceleration(rho) remove it all at once; the first round (no history) is unscaled.
+    from planner.solve import _acceleration
+
+    assert _acceleration(0.01, np.inf) == 1.0
+    for rho in (0.05, 0.3, 0.6):
+        excess, applied = 1.0, 0.0
+        # The excess left is what the tightening has not yet covered of the geometric total.
+        total = 1.0 / (1.0 - rho)
+        applied += excess  # round 0
+        excess = rho * excess
+        applied += excess * _acceleration(excess, 1.0)
+        assert applied == pytest.approx(total, rel=1e-12)
+    assert _acceleration(5.0, 1.0) == pytest.approx(4.0)  # growing excess: capped
