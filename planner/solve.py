@@ -568,7 +568,7 @@ def _check_and_fix(
     (_acceleration). Once the excess is small (the overshoot between samples of a smooth
     profile), every sampled limit is also tightened by twice the excess seen, which costs a
     relative 1e-4 or so of t_f and ends the chase of ever smaller peaks (the first re-solve
-    anticipates a hundredth of its excess this way, ANTICIPATE). The check holds every limit
+    anticipates a share of its excess this way, ANTICIPATE). The check holds every limit
     CHECK_MARGIN inside its bound, so the first solution, which rides its limits at the
     samples, is always re-solved once.
 
@@ -618,7 +618,7 @@ def _check_and_fix(
         if round_ >= 1 and worst < 1e-4:
             backoff = max(backoff, CHECK_MARGIN + 2.0 * worst)
         elif round_ == 0 and make_tau is None:
-            backoff = max(backoff, CHECK_MARGIN + min(ANTICIPATE * worst, 1e-4))
+            backoff = max(backoff, CHECK_MARGIN + min(ANTICIPATE * worst, ANTICIPATE_MAX))
         log.info("dense check: excess %.3g; %d samples, backoff %.2g", worst, samples.size,
                  backoff)
         same = samples is problem.tau  # only bounds change: the duals carry over
@@ -640,9 +640,10 @@ def _check_and_fix(
 
 
 #: The first re-solve also holds every sample back by this share of the peaks' excess (at
-#: most 1e-4): holding the samples around each peak lower leaves about a hundredth of it, as
-#: the peaks move with the solution, which would take a re-solve of its own.
-ANTICIPATE = 0.01
+#: most ANTICIPATE_MAX, relative): holding the samples around each peak lower leaves a small
+#: share of it, as the peaks move with the solution, which would take a re-solve of its own.
+ANTICIPATE = 0.005
+ANTICIPATE_MAX = 5e-5
 
 
 def _acceleration(worst: float, last: float) -> float:
