@@ -23,6 +23,7 @@ import json
 import logging
 import subprocess
 import sys
+import threading
 import time
 import warnings
 from dataclasses import dataclass
@@ -391,8 +392,16 @@ class LivePlayback:
             done += 1
 
     def close(self) -> None:
-        """Stop the meshcat server this playback started (SIGTERM, then SIGKILL)."""
-        proc = getattr(self.scene.vis.window, "server_proc", None)
+        """Stop the meshcat server this playback started (SIGTERM, then SIGKILL).
+
+        The ZeroMQ socket is closed first without lingering: a message still queued for the
+        server (a Ctrl-C during a send) must not hold the process up at exit.
+        """
+        window = self.scene.vis.window
+        socket = getattr(window, "zmq_socket", None)
+        if socket is not None and not socket.closed:
+            socket.close(linger=0)
+        proc = getattr(window, "server_proc", None)
         if proc is not None and proc.poll() is None:
             proc.terminate()
             try:
@@ -434,6 +443,8 @@ def start_server(host: str = "127.0.0.1") -> tuple[subprocess.Popen, str, str]:
         proc.wait()
         what = line[:200] or "no output"
         raise PlannerError(f"the meshcat server did not start on {host} ({what}); check --host")
+    # Whatever it prints later is read and dropped: a full pipe would block the server.
+    threading.Thread(target=proc.stdout.read, name="meshcat-server-output", daemon=True).start()
     return proc, urls["zmq_url"], urls["web_url"]
 
 
