@@ -41,7 +41,7 @@ def call_numeric(fn: ca.Function, args: list[np.ndarray]) -> list[np.ndarray]:
         Each output's values, column-major (reshape with ``order="F"``).
     """
     buf, run = fn.buffer()
-    args = [np.ascontiguousarray(a, dtype=float).ravel() for a in args]
+    args = [np.asarray(a, dtype=float).ravel(order="F").copy() for a in args]
     for i, a in enumerate(args):
         if a.size != fn.nnz_in(i):
             raise ValueError(f"{fn.name()}: input {fn.name_in(i)} has {a.size} values, "

@@ -2,18 +2,19 @@
 
 The optimiser evaluates a few small SX functions (the drive model at one sample, and its exact
 first and second derivatives) at every sample in every IPOPT iteration. CasADi's virtual
-machine interprets them; the same function as C, compiled, computes the same operations in
-the same order several times faster. :func:`compiled` returns that compiled copy, loaded as a
+machine interprets them; the same function as C, compiled, computes the same operations
+several times faster. :func:`compiled` returns that compiled copy, loaded as a
 CasADi ``external``, or the function itself when it cannot be had.
 
 * **Cache.** A library is named by a hash of its C source (which holds the robot's parameters
-  and limits as constants), the compiler, its flags and CasADi's version, and kept in
+  and limits as constants), the compiler, its flags, CasADi's version and the platform, kept in
   ``$PLANNER_CACHE_DIR`` (default ``$XDG_CACHE_HOME/planner`` or ``~/.cache/planner``). The
   same robot and limits in a later plan, or a later process, load it without compiling.
 * **Fallback.** Without a compiler (``$CC``, else ``cc`` or ``gcc`` on the PATH), or if
   compiling or loading fails, or the compiled copy disagrees with the interpreted function at
-  a test point, the interpreted function is returned: the same results, more slowly. The
-  first such case is logged as a warning, naming the reason.
+  a test point (that library is then deleted, to be compiled again), the interpreted function
+  is returned: the same results, more slowly. The first such case is logged as a warning,
+  naming the reason. Nothing is evicted from the cache.
 * ``PLANNER_CODEGEN=0`` in the environment always interprets.
 
 A compiled copy has no derivatives beyond those compiled with it (``reverse``): only functions
@@ -25,8 +26,11 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
+import platform
+import shlex
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -40,9 +44,9 @@ log = logging.getLogger(__name__)
 ENV_SWITCH = "PLANNER_CODEGEN"
 #: Environment variable: the folder of compiled libraries.
 ENV_CACHE = "PLANNER_CACHE_DIR"
-#: Compiler flags. -O2 costs a fraction of a second more to compile than -O1 on the Hessian,
-#: which pays back within one plan.
-FLAGS = ("-O2", "-fPIC", "-shared")
+#: Compiler flags: -O2 pays back its longer compile within a plan; no contraction into fused
+#: multiply-adds, so the compiled arithmetic is the interpreter's, operation for operation.
+FLAGS = ("-O2", "-ffp-contract=off", "-fPIC", "-shared")
 #: Longest a compile may take (s) before it is abandoned (and the function interpreted).
 COMPILE_TIMEOUT_S = 120.0
 
@@ -97,27 +101,32 @@ class Compilation:
 
     def __init__(self, fn: ca.Function, reverse: bool = False) -> None:
         self.fn = fn
+        self.cc: list[str] = []
+        self.key = ""
+        self.lib = cache_dir() / f"{fn.name()}.so"
         self._done: ca.Function | None = None
         self._proc: subprocess.Popen | None = None
         self._tmp: tempfile.TemporaryDirectory | None = None
+        self._out = self.lib
         self._started = time.perf_counter()
         if not enabled():
             self._done = fn
             return
-        self.cc = compiler()
-        if self.cc is None:
+        cc = compiler()
+        if cc is None:
             _warn_once("no C compiler", "no C compiler found (set CC, or install gcc): the "
                        "optimiser's functions are interpreted, which is slower")
             self._done = fn
             return
+        self.cc = shlex.split(cc)  # $CC may carry arguments ("ccache gcc")
         cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
         cg.add(fn)
         if reverse:
             cg.add(fn.reverse(1))
         source = cg.dump()
-        self.key = hashlib.sha256(
-            "\n".join([source, self.cc, " ".join(FLAGS), ca.__version__]).encode()
-        ).hexdigest()[:24]
+        self.key = hashlib.sha256("\n".join(
+            [source, cc, " ".join(FLAGS), ca.__version__, sys.platform, platform.machine()]
+        ).encode()).hexdigest()[:24]
         self.lib = cache_dir() / f"{fn.name()}_{self.key}.so"
         if self.key in _loaded:
             self._done = _loaded[self.key]
@@ -125,6 +134,7 @@ class Compilation:
             try:
                 self._start(source)
             except OSError as exc:
+                self._cleanup()
                 self._fail(exc)
 
     def _start(self, source: str) -> None:
@@ -134,7 +144,7 @@ class Compilation:
         src = Path(self._tmp.name) / "fn.c"
         src.write_text(source)
         self._out = Path(self._tmp.name) / self.lib.name
-        self._proc = subprocess.Popen([self.cc, *FLAGS, str(src), "-o", str(self._out)],
+        self._proc = subprocess.Popen([*self.cc, *FLAGS, str(src), "-o", str(self._out)],
                                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                       text=True)
 
@@ -148,34 +158,42 @@ class Compilation:
             ext = ca.external(self.fn.name(), str(self.lib))
             _check_same(self.fn, ext)
         except (OSError, RuntimeError, ValueError, subprocess.SubprocessError) as exc:
+            if isinstance(exc, ValueError):
+                # A stale or foreign library: the next plan compiles it again.
+                self.lib.unlink(missing_ok=True)
             return self._fail(exc)
         _loaded[self.key] = self._done = ext
         return ext
 
     def _finish(self) -> None:
         """Wait for the compiler; move the library into the cache (atomically: other plans)."""
-        assert self._proc is not None and self._tmp is not None
+        assert self._proc is not None
         try:
-            _, err = self._proc.communicate(timeout=COMPILE_TIMEOUT_S)
-        except subprocess.TimeoutExpired:
-            self._proc.kill()
-            self._proc.communicate()
-            raise
-        finally:
-            code = self._proc.returncode
-            self._proc = None
-        try:
-            if code != 0:
-                raise RuntimeError(f"exit {code}: {err.strip()[:300]}")
+            try:
+                _, err = self._proc.communicate(timeout=COMPILE_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+                self._proc.communicate()
+                raise
+            if self._proc.returncode != 0:
+                raise RuntimeError(f"exit {self._proc.returncode}: {err.strip()[:300]}")
             os.replace(self._out, self.lib)
         finally:
-            self._tmp.cleanup()
+            self._proc = None
+            self._cleanup()
         log.info("compiled %s in %.2f s", self.lib.name, time.perf_counter() - self._started)
 
+    def _cleanup(self) -> None:
+        """Remove the compiler's temporary folder, if any."""
+        if self._tmp is not None:
+            self._tmp.cleanup()
+            self._tmp = None
+
     def _fail(self, exc: BaseException) -> ca.Function:
-        _warn_once(str(type(exc).__name__), f"compiling '{self.fn.name()}' with {self.cc} "
-                   f"failed ({_first_line(exc)}): it is interpreted, which is slower; set "
-                   f"{ENV_SWITCH}=0 to skip compiling, or check {self.lib.parent}")
+        """Warn once why, and settle for the interpreted function."""
+        _warn_once(str(type(exc).__name__), f"compiling '{self.fn.name()}' with "
+                   f"{' '.join(self.cc)} failed ({_first_line(exc)}): it is interpreted, which "
+                   f"is slower; set {ENV_SWITCH}=0 to skip compiling, or check {self.lib.parent}")
         self._done = self.fn
         return self.fn
 
@@ -194,11 +212,13 @@ def _check_same(fn: ca.Function, ext: ca.Function) -> None:
 
 
 def _first_line(exc: BaseException) -> str:
+    """The first line of an exception's message, or its type's name."""
     text = str(exc).strip()
     return text.splitlines()[0] if text else type(exc).__name__
 
 
 def _warn_once(reason: str, message: str) -> None:
+    """Log a warning, once per process for each reason."""
     if reason not in _warned:
         _warned.add(reason)
         log.warning("%s", message)

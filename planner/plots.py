@@ -20,6 +20,8 @@ import io
 import logging
 import multiprocessing
 import os
+import signal
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
@@ -371,9 +373,15 @@ FIGURE_WORKERS = 2
 _JOB: tuple[Plan, Trajectory, Path] | None = None
 
 
-def _makers() -> list[Any]:
+def _makers() -> list[Callable[[Plan, Trajectory, Path], Path]]:
     """The figure functions, in FIGURES order."""
     return [path_figure, timing_figure, joints_figure, cartesian_figure, drives_figure]
+
+
+def _worker_signals() -> None:
+    """In a worker: Ctrl-C and SIGTERM end it quietly (not the command line's handlers)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _render_one(i: int) -> Path:
@@ -410,10 +418,11 @@ def write_figures(plan: Plan, traj: Trajectory, out_dir: Path, workers: int = 1)
         order = [4, 2, 1, 3, 0]
         _JOB = (plan, traj, out_dir)
         try:
-            with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as ex:
+            with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"),
+                                     initializer=_worker_signals) as ex:
                 done = dict(zip(order, ex.map(_render_one, order), strict=True))
             return [done[i] for i in range(len(FIGURES))]
-        except (OSError, BrokenProcessPool) as exc:
+        except BrokenProcessPool as exc:  # a worker died; a figure's own error propagates
             log.warning("figures: worker processes failed (%s); rendering them here", exc)
         finally:
             _JOB = None

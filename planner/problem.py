@@ -4,11 +4,12 @@ The problem is built separately from solving it (planner.solve). Its unknowns ar
 parameters x and t_f; its constraints, at each sample τ_k, every pointwise limit normalised to
 |value / bound| <= 1 (or, warm-started, those near their bounds: ``keep``), plus the RMS
 currents (a quadrature of I² over τ, since (1/t_f) ∫ I² dt = ∫₀¹ I² dτ) and the family's own
-conditions (monotone control points for the B-spline; γ >= 0, γ̇ >= 0 at the samples,
-Table 1, as bounds).
+conditions (monotone control points for the B-spline; for a family that is lifted, γ >= 0,
+γ̇ >= 0 at the samples, Table 1, as bounds).
 
-Everything is a named CasADi Function with exact derivatives; the per-sample model is one
-SX function mapped over the samples, so that size and build time grow linearly with them.
+Everything is a named CasADi Function; IPOPT gets exact derivatives, assembled from those of
+the per-sample model (one SX function mapped over the samples, so that size and build time
+grow linearly with them), whose numeric copies are compiled (planner.codegen).
 """
 
 from __future__ import annotations
@@ -151,7 +152,8 @@ class Scales:
     Attributes:
         params: Scale of the timing parameters (unit of γ).
         t_f: Scale of t_f (s).
-        lifted: Scale of each lifted derivative, (4, K) (unit of γ).
+        lifted: Scale of each lifted derivative, (4, K) (unit of γ); (4, 0) when the
+            problem is not lifted.
     """
 
     params: float
@@ -192,7 +194,7 @@ def numeric_limits_at_sample(dynamics: PathDynamics) -> ca.Function:
 
 
 def sample_derivatives(dynamics: PathDynamics) -> dict[str, ca.Function]:
-    """Per-sample values and exact first and second derivatives, as pure SX functions.
+    """Per-sample values and exact first and second derivatives, as compiled SX functions.
 
     With z = (γ, γ_τ, γ_ττ, γ_τττ, t_f) at one sample and φ = (limits, RMS integrands) there,
     the tables enter through their value and first two γ-derivatives (T, T', T''), so
@@ -283,7 +285,7 @@ def _block_jacobian(jm: ca.MX, K: int, m: int) -> ca.MX:
     # Column 4k + r holds sample k's m rows; the last (t_f) column every row.
     rows = np.concatenate([np.repeat(np.arange(K * m).reshape(K, 1, m), 4, axis=1).ravel(),
                            np.arange(K * m)])
-    colind = np.concatenate([np.arange(4 * K + 1) * m, [8 * K * m // 2 + K * m]])
+    colind = np.concatenate([np.arange(4 * K + 1) * m, [5 * K * m]])
     sp = ca.Sparsity(K * m, 4 * K + 1, colind.tolist(), rows.tolist())
     nz = ca.vertcat(ca.vec(jm[:, lifted_cols]), ca.vec(jm[:, tf_cols]))
     return ca.MX(sp, nz)
@@ -388,6 +390,7 @@ class Problem(SampledLimits):
             ``point``).
         reporter: The IPOPT iteration callback, if progress is reported.
         keep: The pointwise-limit rows imposed, (limits, K) booleans, or None for all.
+        lifted: Whether the unknowns include Γ̂ and E (:func:`lifts`, when it was built).
     """
 
     solver: Any
@@ -401,6 +404,7 @@ class Problem(SampledLimits):
     functions: dict[str, ca.Function] = field(default_factory=dict)
     reporter: Any = None
     keep: np.ndarray | None = None
+    lifted: bool = False
 
     @property
     def n_params(self) -> int:
@@ -420,7 +424,7 @@ class Problem(SampledLimits):
         new_rows = np.flatnonzero(np.ones(L * K, bool) if self.keep is None
                                   else self.keep.T.ravel())
         n_old = old_rows.size
-        first = 4 * K if lifts(self.timing) else 0  # rows: lifting (4 K, if lifted), limits, ...
+        first = 4 * K if self.lifted else 0  # rows: lifting (4 K, if lifted), limits, ...
         full[old_rows] = lam_g[first : first + n_old]
         return np.concatenate([lam_g[:first], full[new_rows], lam_g[first + n_old :]])
 
@@ -624,7 +628,7 @@ def build_problem(
         lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, labels=rows.labels,
         build_time_s=time.perf_counter() - start, scales=scales,
         functions={"drive_model": model, "limits_at_sample": per_sample, "point": point},
-        reporter=reporter, keep=None if keep is None else np.asarray(keep, bool),
+        reporter=reporter, keep=None if keep is None else np.asarray(keep, bool), lifted=lift,
     )
 
 

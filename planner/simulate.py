@@ -22,10 +22,9 @@ drive torques) instead of finite differences of it. U(t) is sampled from the pla
 on a fine grid and interpolated by cubic splines, one per interval between the timing's knots
 (U is only C¹ across a degree-5 B-spline's knots), sampled up to 20 times denser where a
 joint's Coulomb friction turns (|q̇| < 5 ε: tanh(q̇/ε) switches within ~ε/|q̈|, milliseconds in a fast
-plan, and the voltage's R I term with it). On the optimised SCARA plan at rtol 1e-8 a plain
-1 kHz spline drifted by 5e-7 rad, these splines by 6e-10 rad. The default tolerances (rtol 1e-6)
-leave an integration error near 1e-8 rad: far below any deviation that matters, at a third of
-the evaluations; pass rtol 1e-8 for the tighter check.
+plan, and the voltage's R I term with it). The default tolerances (rtol 1e-6) leave an
+integration error far below any deviation that matters, in fewer evaluations than rtol 1e-8,
+which gives the tighter check.
 
 Open loop, nothing pulls the arm back to the plan: velocity errors decay (the back-EMF acts as
 a strong viscous damper, N² K_m K_b / R, under voltage drive) but position errors integrate and

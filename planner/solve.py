@@ -566,8 +566,8 @@ def _check_and_fix(
     so the warm re-solve is short. Where the peaks move with the solution and part of the
     excess comes back round after round, the tightening is scaled up to sum that series
     (_acceleration). Once the excess is small (the overshoot between samples of a smooth
-    profile), every sampled limit is also tightened by twice the excess seen, which costs a
-    relative 1e-4 or so of t_f and ends the chase of ever smaller peaks (the first re-solve
+    profile), every sampled limit is also tightened by twice the excess seen, which costs
+    about as much t_f, relative, and ends the chase of ever smaller peaks (the first re-solve
     anticipates a share of its excess this way, ANTICIPATE). The check holds every limit
     CHECK_MARGIN inside its bound, so the first solution, which rides its limits at the
     samples, is always re-solved once.
@@ -582,7 +582,7 @@ def _check_and_fix(
     tighten = np.zeros((len(solved.problem.limits), solved.problem.tau.size))
     rms_tighten = np.zeros(len(solved.problem.rms))
     totals = {"iterations": 0, "build": 0.0, "solve": 0.0}
-    last_worst = np.inf
+    last_peak = np.inf
     for round_ in range(opts.max_check_rounds + 1):
         problem = solved.problem
         tau, lim, rms = dense_check(problem, solved.x, solved.t_f, opts.check_factor)
@@ -614,7 +614,7 @@ def _check_and_fix(
             tighten = None
         else:
             step = tighten_at_peaks(samples, tau, lim, opts.feasibility_tolerance)
-            tighten += step * _acceleration(worst, last_worst)
+            tighten += step * _acceleration(float(excess.max()), last_peak)
         if round_ >= 1 and worst < 1e-4:
             backoff = max(backoff, CHECK_MARGIN + 2.0 * worst)
         elif round_ == 0 and make_tau is None:
@@ -629,7 +629,7 @@ def _check_and_fix(
         totals["iterations"] += solved.iterations
         totals["build"] += solved.build_time_s
         totals["solve"] += solved.solve_time_s
-        last_worst = worst
+        last_peak = float(excess.max())
     i = int(np.argmax(np.max(np.abs(lim), axis=0)))
     raise SolverError(
         f"plan fails the dense-grid check after {opts.max_check_rounds} rounds: a limit is "
@@ -646,15 +646,18 @@ ANTICIPATE = 0.005
 ANTICIPATE_MAX = 5e-5
 
 
-def _acceleration(worst: float, last: float) -> float:
-    """Factor on this round's peak tightening, from how much the last one took off.
+def _acceleration(peak: float, last: float) -> float:
+    """Factor on this round's peak tightening, from how much of the last one's excess is back.
 
-    Each round's tightening removes most of the excess, but where the peaks move with the
-    solution a share ρ = worst / last comes back every round (a linear fixed-point
-    iteration); adding 1 / (1 − ρ) times the step sums that geometric series at once.
+    Each round's tightening removes most of the pointwise excess, but where the peaks move
+    with the solution a share ρ = peak / last comes back every round (a linear fixed-point
+    iteration); adding 1 / (1 − ρ) times the step sums that geometric series at once. An
+    excess that did not shrink is no such series: no factor.
     """
-    rho = worst / last if np.isfinite(last) and last > 0 else 0.0
-    return 1.0 / (1.0 - min(max(rho, 0.0), 0.75))
+    rho = peak / last if np.isfinite(last) and last > 0 else 0.0
+    if not 0.0 < rho < 1.0:
+        return 1.0
+    return 1.0 / (1.0 - min(rho, 0.75))
 
 
 #: Share of the plan's time lost against the bound's profile whose spans are split per round.

@@ -444,8 +444,15 @@ def start_server(host: str = "127.0.0.1") -> tuple[subprocess.Popen, str, str]:
         what = line[:200] or "no output"
         raise PlannerError(f"the meshcat server did not start on {host} ({what}); check --host")
     # Whatever it prints later is read and dropped: a full pipe would block the server.
-    threading.Thread(target=proc.stdout.read, name="meshcat-server-output", daemon=True).start()
+    threading.Thread(target=_drain, args=(proc.stdout,), name="meshcat-server-output",
+                     daemon=True).start()
     return proc, urls["zmq_url"], urls["web_url"]
+
+
+def _drain(stream: Any) -> None:
+    """Read a stream to its end, line by line, keeping nothing."""
+    for _ in stream:
+        pass
 
 
 def serve(plan: Plan, traj: Trajectory, host: str = "127.0.0.1") -> LivePlayback:

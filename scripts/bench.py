@@ -542,6 +542,7 @@ def run_benchmarks(cfg: Config) -> Results:
     with tempfile.TemporaryDirectory(prefix="bench-") as name:
         tmp = Path(name)
         # An empty cache of compiled functions: each robot's first plan compiles them.
+        cache_before = os.environ.get(codegen.ENV_CACHE)
         os.environ[codegen.ENV_CACHE] = str(tmp / "compiled")
         res.arms = run_arms(cfg, tmp)
         res.rss_mib["1. plan() vs toppra"] = max_rss_mib()
@@ -553,6 +554,10 @@ def run_benchmarks(cfg: Config) -> Results:
         res.rss_mib["4. joint paths vs toppra"] = max_rss_mib()
         run_memory(cfg, res)
         res.rss_mib["5. tracemalloc plan()"] = max_rss_mib()
+        if cache_before is None:
+            del os.environ[codegen.ENV_CACHE]
+        else:
+            os.environ[codegen.ENV_CACHE] = cache_before
     res.wall_s = time.perf_counter() - wall0
     res.cpu_s = time.process_time() - cpu0
     res.others_during = (machine_busy_s() - busy0 - res.cpu_s) / res.wall_s

@@ -187,6 +187,17 @@ def write_config(directory: Path, cfg: dict[str, Any], name: str = "robot.yaml")
 # --- fixtures ---------------------------------------------------------------------------------
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _compiled_cache(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """Compiled functions go to a folder of this session's, not the user's cache."""
+    from planner import codegen
+
+    mp = pytest.MonkeyPatch()
+    mp.setenv(codegen.ENV_CACHE, str(tmp_path_factory.mktemp("compiled")))
+    yield
+    mp.undo()
+
+
 @pytest.fixture(scope="session")
 def scara_yaml() -> dict[str, Any]:
     """The raw SCARA YAML (read with PyYAML, independently of planner.config)."""

@@ -107,6 +107,7 @@ def test_a_foreign_library_is_not_trusted(cache: Path) -> None:
     subprocess.run([codegen.compiler(), *codegen.FLAGS, str(src), "-o", str(lib)], check=True)
     codegen._loaded.clear()
     assert codegen.compiled(fn) is fn
+    assert not lib.exists()  # deleted: the next plan compiles it again
 
 
 def test_without_a_compiler_the_functions_are_interpreted(
@@ -126,6 +127,7 @@ def test_without_a_compiler_the_functions_are_interpreted(
     assert codegen.compiled(fn) is fn
 
 
+@needs_compiler
 def test_plans_are_the_same_with_and_without_a_compiler(
     cache: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -136,8 +138,7 @@ def test_plans_are_the_same_with_and_without_a_compiler(
         monkeypatch.setenv(codegen.ENV_SWITCH, switch)
         plans[switch] = plan(robot, options=options)
     fast, slow = plans["1"], plans["0"]
-    if codegen.compiler() is not None:
-        assert any(p.name.startswith("phi_hessian") for p in cache.iterdir())
+    assert any(p.name.startswith("phi_hessian") for p in cache.iterdir())
     assert fast.verification.ok and slow.verification.ok
     assert fast.t_f == pytest.approx(slow.t_f, rel=1e-9)
     assert [h["control_points"] for h in fast.history] == \

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import os
 from pathlib import Path
 
@@ -225,13 +226,18 @@ def test_figures(plan: Plan, tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([*plots.FIGURES, "keep.png"])
 
 
-def test_figures_in_workers_match_those_rendered_here(plan: Plan, tmp_path: Path) -> None:
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="one CPU: no workers")
+def test_figures_in_workers_match_those_rendered_here(
+    plan: Plan, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
     # The forked workers render from the same plan: the same bytes as a sequential render.
     traj = plan.sample(RATE)
     (tmp_path / "here").mkdir()
     (tmp_path / "pool").mkdir()
     here = plots.write_figures(plan, traj, tmp_path / "here", workers=1)
-    pool = plots.write_figures(plan, traj, tmp_path / "pool", workers=2)
+    with caplog.at_level(logging.WARNING, logger="planner.plots"):
+        pool = plots.write_figures(plan, traj, tmp_path / "pool", workers=2)
+    assert "worker processes failed" not in caplog.text  # the pool rendered them
     assert [f.name for f in pool] == plots.FIGURES
     assert [f.parent for f in pool] == [tmp_path / "pool"] * len(pool)
     for a, b in zip(here, pool, strict=True):

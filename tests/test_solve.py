@@ -426,4 +426,5 @@ def test_peak_tightening_sums_the_excess_that_keeps_coming_back() -> None:
         excess = rho * excess
         applied += excess * _acceleration(excess, 1.0)
         assert applied == pytest.approx(total, rel=1e-12)
-    assert _acceleration(5.0, 1.0) == pytest.approx(4.0)  # growing excess: capped
+    assert _acceleration(1.0, 1.0) == _acceleration(5.0, 1.0) == 1.0  # not shrinking: none
+    assert _acceleration(0.9, 1.0) == pytest.approx(4.0)  # slow contraction: capped
