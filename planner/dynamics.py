@@ -21,6 +21,7 @@ B-splines (CasADi ``interpolant``), usable both numerically and inside a CasADi 
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -96,6 +97,10 @@ def tabulate(robot: Robot, jp: JointPath) -> dict[str, np.ndarray]:
     return out
 
 
+#: Mapped functions a path keeps (PathDynamics.mapped).
+MAPS_KEPT = 48
+
+
 @dataclass
 class PathDynamics:
     """The dynamics tables of a joint path and their smooth interpolation in γ.
@@ -152,13 +157,22 @@ class PathDynamics:
         if backend.is_symbolic(gamma):
             return self.split(self.interpolant(gamma))
         g = np.atleast_1d(np.asarray(gamma, dtype=float)).ravel()
-        maps = self.cache.setdefault("interpolant_maps", {})
-        if g.size not in maps:
-            if len(maps) >= 8:
-                maps.pop(next(iter(maps)))
-            maps[g.size] = self.interpolant.map(g.size)
-        [col] = backend.call_numeric(maps[g.size], [g])
+        interp = self.mapped("path_tables", lambda: self.interpolant, g.size)
+        [col] = backend.call_numeric(interp, [g])
         return self.split(col.reshape(self.width, g.size, order="F"))
+
+    def mapped(self, key: Hashable, make: Callable[[], ca.Function], size: int) -> ca.Function:
+        """``make()`` mapped over ``size`` points, built once per (key, size) for this path.
+
+        The last MAPS_KEPT are kept in ``cache`` (a refinement evaluates a few sizes, each
+        many times).
+        """
+        maps = self.cache.setdefault("maps", {})
+        if (key, size) not in maps:
+            if len(maps) >= MAPS_KEPT:
+                maps.pop(next(iter(maps)))
+            maps[key, size] = make().map(size)
+        return maps[key, size]
 
     def nodes(self) -> dict[str, np.ndarray]:
         """The exact table values at the nodes (no interpolation)."""

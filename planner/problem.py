@@ -306,24 +306,16 @@ def _block_hessian(hm: ca.MX, K: int) -> ca.MX:
     return ca.MX(sp, nz)
 
 
-#: Mapped copies of ``limits_at_sample`` kept per path (one per evaluated grid size).
-MAPPED_CACHE_SIZE = 32
-
-
 def _mapped(dynamics: PathDynamics, size: int, numeric: bool = True) -> ca.Function:
     """``limits_at_sample`` mapped over ``size`` samples, built once per size.
 
     ``numeric`` maps the compiled one (:func:`numeric_limits_at_sample`), else the one CasADi
     can differentiate.
     """
-    maps = dynamics.cache.setdefault("mapped", {})
-    key = (size, numeric)
-    if key not in maps:
-        if len(maps) >= MAPPED_CACHE_SIZE:
-            maps.pop(next(iter(maps)))
-        fn = numeric_limits_at_sample(dynamics) if numeric else sample_functions(dynamics)[1]
-        maps[key] = fn.map(size)
-    return maps[key]
+    if numeric:
+        return dynamics.mapped("numeric_limits_at_sample",
+                               lambda: numeric_limits_at_sample(dynamics), size)
+    return dynamics.mapped("limits_at_sample", lambda: sample_functions(dynamics)[1], size)
 
 
 @dataclass
@@ -560,10 +552,11 @@ def build_problem(
     K, R, n = tau.size, len(rms), timing.n_params
     scales = problem_scales(timing, tau, t_ref or float(np.sqrt(np.prod(t_f_bounds))))
     lift = lifts(timing)
+    K_lifted = K if lift else 0  # samples with lifted unknowns
     x_hat = ca.MX.sym("x", n)
     tf_hat = ca.MX.sym("t_f")
-    lifted_hat = ca.MX.sym("gamma_samples", 4, K if lift else 0)
-    running = ca.MX.sym("rms_running", R, K if lift else 0)
+    lifted_hat = ca.MX.sym("gamma_samples", 4, K_lifted)
+    running = ca.MX.sym("rms_running", R, K_lifted)
     x, tf = x_hat * scales.params, tf_hat * scales.t_f
     gam_k = ca.horzcat(*timing.derivatives(x, tau)).T  # (4, K), affine in x
     # The γ-derivatives at the samples: unknowns of their own (lifted), or B x itself.
@@ -607,7 +600,7 @@ def build_problem(
     g_of_phi = ca.vertcat(*rows.exprs)
     rows_fn = ca.Function("rows", [w, phi_sym], [g_of_phi], ["w", "phi"], ["g"])
     g_expr = rows_fn(w, phi_vals)
-    lbx, ubx = _variable_bounds(timing, scales, K if lift else 0, R, t_f_bounds,
+    lbx, ubx = _variable_bounds(timing, scales, K_lifted, R, t_f_bounds,
                                 _rms_bound(backoff, rms_tighten, R))
     lbg, ubg = rows.bounds()
     opts: dict[str, Any] = {"print_time": False, "ipopt": dict(IPOPT_DEFAULTS)}
@@ -622,7 +615,7 @@ def build_problem(
             dynamics, w, rows_fn, g_of_phi, phi_sym, lifted, tf, K
         )
     solver = ca.nlpsol("min_time", "ipopt", {"x": w, "f": tf_hat, "g": g_expr}, opts)
-    point = _point_function(timing, tau, mapped, w_quad, scales, R if lift else 0, lift)
+    point = _point_function(timing, tau, mapped, w_quad, scales, R, lift)
     return Problem(
         timing=timing, dynamics=dynamics, tau=tau, limits=limits, rms=rms, solver=solver,
         lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, labels=rows.labels,
@@ -671,16 +664,19 @@ def _exact_derivatives(
                       [ca.jacobian(g_of_phi, w), ca.jacobian(g_of_phi, phi_sym),
                        ca.jacobian(z, w)])
     A, P, Z = (ca.sparsify(d) for d in lin(zero_w, zero_phi))
-    tables = fns["tables_at"].map(K)(lifted[0, :])
+    def mapped(name: str) -> ca.Function:
+        return dynamics.mapped(name, lambda: fns[name], K)
+
+    tables = mapped("tables_at")(lifted[0, :])
     derivs = (lifted[1, :], lifted[2, :], lifted[3, :], ca.repmat(tf, 1, K))
-    phi, jm = fns["phi"].map(K)(*tables, *derivs)
+    phi, jm = mapped("phi")(*tables, *derivs)
     g = rows_fn(w, phi)  # the rows from the values φ's function gives with its Jacobian
     jac = A + ca.mtimes(P, ca.mtimes(_block_jacobian(jm, K, m), Z))
     p = ca.MX.sym("p", 0, 1)
     jac_g = ca.Function("jac_g", [w, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
     nu = ca.reshape(ca.mtimes(P.T, lam_g), m, K)
-    hm = fns["phi_hessian"].map(K)(*tables, *derivs, nu)
+    hm = mapped("phi_hessian")(*tables, *derivs, nu)
     hess = ca.triu(ca.mtimes(Z.T, ca.mtimes(_block_hessian(hm, K), Z)))
     hess_lag = ca.Function("hess_lag", [w, p, lam_f, lam_g], [hess],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])

@@ -382,27 +382,25 @@ def _solve(
     """
     keep = None if duals is None else duals.problem.keep
     if screen and (duals is None or keep is not None):
-        probe = sampled_limits(dyn, timing, tau)
-        keep = _screen(probe, x0, t_f0) | (False if keep is None else keep)
+        _, near = _near_bounds(sampled_limits(dyn, timing, tau), x0, t_f0)
+        keep = (near >= SCREEN) | (False if keep is None else keep)
     args = (dyn, timing, tau, opts, progress, backoff, ipopt, tighten, rms_tighten)
     solved = _solve_rows(*args, x0, t_f0, duals, keep)
     spent = {"iterations": 0, "build": 0.0, "solve": 0.0}
-    for _ in range(SCREEN_ROUNDS):
+    for round_ in range(SCREEN_ROUNDS + 1):
         if solved.problem.keep is None:
             break
-        lim, _ = solved.problem.at(solved.x, solved.t_f, tau)
-        bound = np.broadcast_to(limit_bound(backoff, tighten), lim.shape)
-        if not np.any(~solved.problem.keep & (np.abs(lim) > bound)):
+        at_samples, near = _near_bounds(solved.problem, solved.x, solved.t_f)
+        bound = np.broadcast_to(limit_bound(backoff, tighten), at_samples.shape)
+        if not np.any(~solved.problem.keep & (at_samples > bound)):
             break
         spent["iterations"] += solved.iterations
         spent["build"] += solved.build_time_s
         spent["solve"] += solved.solve_time_s
-        keep = solved.problem.keep | _screen(solved.problem, solved.x, solved.t_f)
         # That solution breaks the rows it exceeds, perhaps by far: start again from the
-        # start, which met them, with them imposed.
-        solved = _solve_rows(*args, x0, t_f0, duals, keep)
-    else:
-        solved = _solve_rows(*args, solved.x, solved.t_f, None, None)
+        # start, which met them, with them imposed (after SCREEN_ROUNDS, with every row).
+        keep = solved.problem.keep | (near >= SCREEN) if round_ < SCREEN_ROUNDS else None
+        solved = _solve_rows(*args, x0, t_f0, duals if keep is not None else None, keep)
     return replace(solved, iterations=solved.iterations + spent["iterations"],
                    build_time_s=solved.build_time_s + spent["build"],
                    solve_time_s=solved.solve_time_s + spent["solve"])
@@ -505,8 +503,12 @@ def _solve_rows(
 SCREEN = 0.5
 
 
-def _screen(probe: SampledLimits, x: np.ndarray, t_f: float) -> np.ndarray:
-    """Limit rows (limits, K) to keep for a start (x, t_f s): those near their bound (SCREEN)."""
+def _near_bounds(probe: SampledLimits, x: np.ndarray, t_f: float) -> tuple[np.ndarray, ...]:
+    """|limit / bound| at the samples, and the largest of it around each, both (limits, K).
+
+    Around a sample: there, at its neighbours and at the midpoints between; a row is kept
+    where that reaches SCREEN.
+    """
     tau = probe.tau
     mid = 0.5 * (tau[:-1] + tau[1:])
     lim, _ = probe.at(x, t_f, np.concatenate([tau, mid]))
@@ -517,7 +519,7 @@ def _screen(probe: SampledLimits, x: np.ndarray, t_f: float) -> np.ndarray:
     near[:, 1:] = np.maximum(near[:, 1:], m)
     near[:, :-1] = np.maximum(near[:, :-1], a[:, 1:])
     near[:, 1:] = np.maximum(near[:, 1:], a[:, :-1])
-    return near >= SCREEN
+    return a, near
 
 
 def initial_time(dyn: PathDynamics, timing: BSplineTiming, x: np.ndarray) -> float:
@@ -589,7 +591,8 @@ def _check_and_fix(
         lim = lim / target  # the check holds every limit CHECK_MARGIN inside its bound
         excess = np.max(np.abs(lim), axis=0) - 1.0
         rms_excess = np.sqrt(np.maximum(rms, 0.0)) - 1.0
-        worst = max(float(excess.max()), float(rms_excess.max(initial=-1.0)))
+        peak = float(excess.max())
+        worst = max(peak, float(rms_excess.max(initial=-1.0)))
         if progress:
             progress("verify", {"round": round_, "excess": worst, "samples": problem.tau.size})
         if worst <= opts.feasibility_tolerance:
@@ -614,7 +617,7 @@ def _check_and_fix(
             tighten = None
         else:
             step = tighten_at_peaks(samples, tau, lim, opts.feasibility_tolerance)
-            tighten += step * _acceleration(float(excess.max()), last_peak)
+            tighten += step * _acceleration(peak, last_peak)
         if round_ >= 1 and worst < 1e-4:
             backoff = max(backoff, CHECK_MARGIN + 2.0 * worst)
         elif round_ == 0 and make_tau is None:
@@ -629,7 +632,7 @@ def _check_and_fix(
         totals["iterations"] += solved.iterations
         totals["build"] += solved.build_time_s
         totals["solve"] += solved.solve_time_s
-        last_peak = float(excess.max())
+        last_peak = peak
     i = int(np.argmax(np.max(np.abs(lim), axis=0)))
     raise SolverError(
         f"plan fails the dense-grid check after {opts.max_check_rounds} rounds: a limit is "

@@ -369,7 +369,7 @@ def test_a_screened_solve_meets_every_limit_and_matches_the_full_one(scara_dyn):
     # the optimum rides several limits: the screened solve must find and add the rows it
     # exceeds, and end where imposing every row ends.
     from planner.limits import pointwise_limits
-    from planner.solve import _screen, _solve, bspline_samples, initial_time
+    from planner.solve import SCREEN, _near_bounds, _solve, bspline_samples, initial_time
     from planner.timing import BSplineTiming
 
     timing = BSplineTiming(scara_dyn.gamma_end, 16, 5)
@@ -383,7 +383,7 @@ def test_a_screened_solve_meets_every_limit_and_matches_the_full_one(scara_dyn):
     assert (np.abs(start) < 0.5).mean() > 0.5  # the start's screen leaves most rows out
     kept = screened.problem.keep
     assert kept is not None and not kept.all()
-    first = _screen(screened.problem, x0, t_f0)
+    first = _near_bounds(screened.problem, x0, t_f0)[1] >= SCREEN
     assert (kept & ~first).any()  # rows were added after the first solve exceeded them
     lim, _ = screened.problem.at(screened.x, screened.t_f, tau)
     assert np.abs(lim).max() <= 1.0 + 1e-7
