@@ -148,6 +148,10 @@ class Compilation:
                                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                       text=True)
 
+    def ready(self) -> bool:
+        """Whether :meth:`result` would return at once (no compiler still running)."""
+        return self._done is not None or self._proc is None or self._proc.poll() is not None
+
     def result(self) -> ca.Function:
         """The compiled copy (waiting for the compiler), or the function itself."""
         if self._done is not None:

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from planner.chain import chain_of
 from planner.errors import KinematicsError
 from planner.paths import Path, PathSample
 from planner.robot import Robot
@@ -33,6 +34,8 @@ from planner.robot import Robot
 log = logging.getLogger(__name__)
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 WORLD = pin.ReferenceFrame.WORLD
+#: The batched solves' continuation visits every this many nodes (the others start from them).
+CONTINUATION_STRIDE = 8
 
 
 @dataclass
@@ -164,6 +167,123 @@ class TaskMap:
             q = q + dq
         return q, err, Jx
 
+    def newton_batch(
+        self, q: np.ndarray, target_p: np.ndarray, target_R: np.ndarray | None,
+        opts: IKOptions,
+    ) -> tuple[np.ndarray, ...]:
+        """:meth:`newton` at K points at once, each point's iterations as in :meth:`newton`.
+
+        With the robot's batched chain (planner.chain) every iteration evaluates all the
+        points still short of the tolerance in one call; without one, point by point.
+
+        Args:
+            q: Starting configurations (K, nq).
+            target_p: Target positions (K, 3), m.
+            target_R: Target rotations (K, 3, 3) for a pose task, else None.
+            opts: The IK options.
+
+        Returns:
+            The configurations (K, nq), the error norms (K,), the extended Jacobians
+            (K, n, nq) and where the tool is: positions (K, 3) and rotations (K, 3, 3).
+        """
+        q = np.array(q, dtype=float)
+        K = q.shape[0]
+        chain = chain_of(self.model, self.fid)
+        if chain is None:
+            return self._newton_each(q, target_p, target_R, opts)
+        err = np.full(K, np.inf)
+        n = len(self.rows) + (0 if self.null_rows is None else self.null_rows.shape[0])
+        Jx, p, R = np.empty((K, n, self.model.nv)), np.empty((K, 3)), np.empty((K, 3, 3))
+        todo = np.arange(K)
+        for _ in range(opts.max_iterations):
+            pk, Rk, Jk = chain.evaluate(chain.pose, q[todo])
+            p[todo], R[todo] = pk[:, :, 0], Rk
+            Jx[todo] = self._extend_batch(Jk[:, self.rows])
+            e = self._error_batch(q[todo], p[todo], R[todo], target_p[todo],
+                                  None if target_R is None else target_R[todo])
+            err[todo] = np.max(np.abs(e), axis=1)
+            going = err[todo] >= opts.tolerance
+            todo, e = todo[going], e[going]
+            if todo.size == 0:
+                break
+            J = Jx[todo]
+            lam = np.minimum(1e-6, err[todo]) ** 2
+            A = J @ J.transpose(0, 2, 1) + lam[:, None, None] * np.eye(n)
+            dq = np.einsum("kji,kj->ki", J, np.linalg.solve(A, e[:, :, None])[:, :, 0])
+            step = np.max(np.abs(dq), axis=1)
+            dq *= np.where(step > 0.2, 0.2 / np.maximum(step, 1e-300), 1.0)[:, None]
+            q[todo] += dq
+        return q, err, Jx, p, R
+
+    def _newton_each(
+        self, q: np.ndarray, target_p: np.ndarray, target_R: np.ndarray | None,
+        opts: IKOptions,
+    ) -> tuple[np.ndarray, ...]:
+        """:meth:`newton_batch` point by point (Pinocchio)."""
+        K = q.shape[0]
+        err, p, R = np.empty(K), np.empty((K, 3)), np.empty((K, 3, 3))
+        Jx = []
+        for k in range(K):
+            q[k], err[k], J = self.newton(q[k], target_p[k],
+                                          None if target_R is None else target_R[k], opts)
+            Jx.append(J)
+            M = self.data.oMf[self.fid]  # the last Jacobian's placements: at q[k] if reached
+            p[k], R[k] = M.translation, M.rotation
+        return q, err, np.array(Jx), p, R
+
+    def _extend_batch(self, J: np.ndarray) -> np.ndarray:
+        """:meth:`extended` of K task Jacobians (K, rows, nq)."""
+        if self.null_rows is None:
+            return J
+        C = np.broadcast_to(self.null_rows, (J.shape[0], *self.null_rows.shape))
+        return np.concatenate([J, C], axis=1)
+
+    def _error_batch(self, q: np.ndarray, p: np.ndarray, R: np.ndarray, target_p: np.ndarray,
+                     target_R: np.ndarray | None) -> np.ndarray:
+        """:meth:`error` at K points, from where the tool is (p, R)."""
+        e6 = np.zeros((q.shape[0], 6))
+        e6[:, :3] = target_p - p
+        if target_R is not None:
+            e6[:, 3:] = np.einsum("kij,kj->ki", R, _log3_batch(
+                np.einsum("kji,kjl->kil", R, target_R)))
+        e = e6[:, self.rows]
+        if self.null_rows is not None:
+            e = np.concatenate([e, self.null_ref - q @ self.null_rows.T], axis=1)
+        return e
+
+    def derivatives_batch(
+        self, q: np.ndarray, Jx: np.ndarray, r1: np.ndarray, r2: np.ndarray, r3: np.ndarray
+    ) -> tuple[np.ndarray, ...]:
+        """:meth:`derivatives` at K points at once (arguments and results with a leading K).
+
+        With the robot's batched chain, three calls for all points; without one, point by
+        point.
+        """
+        chain = chain_of(self.model, self.fid)
+        if chain is None:
+            rows = [self.derivatives(q[k], Jx[k], r1[k], r2[k], r3[k]) for k in range(q.shape[0])]
+            return tuple(np.array([r[i] for r in rows]) for i in range(5))
+        extra = 0 if self.null_rows is None else self.null_rows.shape[0]
+        Jinv = np.linalg.inv(Jx)
+
+        def solve(rhs6: np.ndarray) -> np.ndarray:
+            rhs = rhs6[:, self.rows]
+            if extra:
+                rhs = np.concatenate([rhs, np.zeros((rhs.shape[0], extra))], axis=1)
+            return np.einsum("kij,kj->ki", Jinv, rhs)
+
+        dq = solve(r1)
+        (drift2,) = chain.evaluate(chain.accel, q, dq)
+        ddq = solve(r2 - drift2[:, :, 0])
+        (drift3,) = chain.evaluate(chain.jerk, q, dq, ddq)
+        dddq = solve(r3 - drift3[:, :, 0])
+        # The tool's linear p' = J q' and p'' = J q'' + drift (all of J's linear rows).
+        _, _, J = chain.evaluate(chain.pose, q)
+        J_lin = J[:, :3]
+        v_lin = np.einsum("kij,kj->ki", J_lin, dq)
+        acc_lin = np.einsum("kij,kj->ki", J_lin, ddq) + drift2[:, :3, 0]
+        return dq, ddq, dddq, v_lin, acc_lin
+
     def derivatives(
         self, q: np.ndarray, Jx: np.ndarray, r1: np.ndarray, r2: np.ndarray, r3: np.ndarray
     ) -> tuple[np.ndarray, ...]:
@@ -208,6 +328,25 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     a0, a1, a2 = a.tolist()
     b0, b1, b2 = b.tolist()
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+def _log3_batch(A: np.ndarray) -> np.ndarray:
+    """pin.log3 of K rotations (K, 3, 3) -> (K, 3), exact near the identity.
+
+    θ = atan2(|s|, c) from s = vee(A − Aᵀ)/2 = sin θ · axis and c = (tr A − 1)/2; rotations
+    past π/2 (where the axis from s loses digits) go to pin.log3 one by one.
+    """
+    s = 0.5 * np.stack([A[:, 2, 1] - A[:, 1, 2], A[:, 0, 2] - A[:, 2, 0],
+                        A[:, 1, 0] - A[:, 0, 1]], axis=1)
+    c = 0.5 * (np.trace(A, axis1=1, axis2=2) - 1.0)
+    sin = np.linalg.norm(s, axis=1)
+    theta = np.arctan2(sin, c)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where(sin > 1e-8, theta / sin, 1.0 + sin**2 / 6.0)
+    out = s * scale[:, None]
+    for k in np.flatnonzero(c < 0.0):
+        out[k] = pin.log3(A[k])
+    return out
 
 
 def motion_matrix(a: np.ndarray, nv: int) -> np.ndarray:
@@ -438,6 +577,80 @@ def _check_node(
     return sigma
 
 
+def _solve_sequential(robot: Robot, tm: TaskMap, sample: PathSample, opts: IKOptions,
+                      unit: str) -> tuple[Any, ...]:
+    """The joint path node by node, each node checked (:func:`_check_node`).
+
+    Each Newton solve starts from the previous node's Taylor prediction.
+
+    Returns:
+        q, q', q'', q''' (N, nq), the tool's p' and p'' (N, 3), the smallest singular values
+        (N,) and the largest task error.
+    """
+    gamma = sample.gamma
+    n, nq = gamma.size, robot.nq
+    q = np.empty((n, nq))
+    dq, ddq, dddq = np.empty_like(q), np.empty_like(q), np.empty_like(q)
+    tool_dp, tool_ddp = np.empty((n, 3)), np.empty((n, 3))
+    sig = np.empty(n)
+    r1, r2, r3 = sample.motion(1), sample.motion(2), sample.motion(3)
+    residual = 0.0
+    qk = robot.initial_configuration.copy()
+    for k in range(n):
+        R_target = sample.rotation[k] if robot.is_pose_task else None
+        if k > 0:
+            h = gamma[k] - gamma[k - 1]
+            qk = q[k - 1] + dq[k - 1] * h + ddq[k - 1] * h**2 / 2 + dddq[k - 1] * h**3 / 6
+        pred = qk.copy()
+        qk, err, Jx = tm.newton(qk, sample.p[k], R_target, opts)
+        sig[k] = _check_node(robot, tm, opts, k, gamma[k], sample.p[k], R_target, pred, qk, err,
+                             Jx, unit)
+        residual = max(residual, err)
+        q[k] = qk
+        dq[k], ddq[k], dddq[k], tool_dp[k], tool_ddp[k] = tm.derivatives(
+            qk, Jx, r1[k], r2[k], r3[k]
+        )
+    return q, dq, ddq, dddq, tool_dp, tool_ddp, sig, residual
+
+
+def _solve_batched(robot: Robot, tm: TaskMap, sample: PathSample, opts: IKOptions,
+                   unit: str) -> tuple[Any, ...] | None:
+    """The joint path by continuation over every few nodes, then all other nodes at once.
+
+    :func:`_solve_sequential` solves every CONTINUATION_STRIDE-th node (and the last); the
+    nodes between start from their nearest such node's Taylor prediction and are solved and
+    checked all at once (planner.chain).
+
+    Returns:
+        As :func:`_solve_sequential`, or None if a node fails a check (the sequential solve
+        then names the first failure).
+    """
+    n = sample.gamma.size
+    idx = np.unique(np.r_[np.arange(0, n, CONTINUATION_STRIDE), n - 1])
+    coarse = sample.subset(idx)
+    try:
+        qc, d1c, d2c, d3c, _, _, _, _ = _solve_sequential(robot, tm, coarse, opts, unit)
+    except KinematicsError:
+        return None
+    nearest = np.minimum(np.rint(np.arange(n) / CONTINUATION_STRIDE).astype(int), idx.size - 1)
+    nearest[idx[-1]] = idx.size - 1
+    h = (sample.gamma - coarse.gamma[nearest])[:, None]
+    pred = qc[nearest] + h * (d1c[nearest] + h / 2 * (d2c[nearest] + h / 3 * d3c[nearest]))
+    R_target = sample.rotation if robot.is_pose_task else None
+    q, err, Jx, _, _ = tm.newton_batch(pred, sample.p, R_target, opts)
+    sig = np.linalg.svd(Jx, compute_uv=False)[:, -1]
+    index = [j.index for j in robot.joints]
+    lower = np.array([j.lower for j in robot.joints]) - 1e-12
+    upper = np.array([j.upper for j in robot.joints]) + 1e-12
+    if (np.any(err > 1e-10) or np.any(np.abs(q - pred).max(axis=1)[1:] > opts.branch_jump)
+            or np.any(sig < opts.singular_value_min)
+            or np.any((q[:, index] < lower) | (q[:, index] > upper))):
+        return None
+    r1, r2, r3 = sample.motion(1), sample.motion(2), sample.motion(3)
+    dq, ddq, dddq, tool_dp, tool_ddp = tm.derivatives_batch(q, Jx, r1, r2, r3)
+    return q, dq, ddq, dddq, tool_dp, tool_ddp, sig, float(err.max())
+
+
 def solve_joint_path(robot: Robot, path: Path, options: IKOptions | None = None) -> JointPath:
     """Follow the path with inverse kinematics by continuation from the initial configuration.
 
@@ -463,30 +676,16 @@ def solve_joint_path(robot: Robot, path: Path, options: IKOptions | None = None)
     sample = path.sample(gamma)
     _check_orientation_task(robot, sample)
     tm = TaskMap(robot, robot.initial_configuration)
-    n, nq = gamma.size, robot.nq
-    q = np.empty((n, nq))
-    dq, ddq, dddq = np.empty_like(q), np.empty_like(q), np.empty_like(q)
-    tool_dp, tool_ddp = np.empty((n, 3)), np.empty((n, 3))
-    sig = np.empty(n)
-    r1, r2, r3 = sample.motion(1), sample.motion(2), sample.motion(3)
-    residual = 0.0
-    qk = robot.initial_configuration.copy()
-    h = gamma[1] - gamma[0]
-    for k in range(n):
-        R_target = sample.rotation[k] if robot.is_pose_task else None
-        if k > 0:
-            qk = q[k - 1] + dq[k - 1] * h + ddq[k - 1] * h**2 / 2 + dddq[k - 1] * h**3 / 6
-        pred = qk.copy()
-        qk, err, Jx = tm.newton(qk, sample.p[k], R_target, opts)
-        sig[k] = _check_node(robot, tm, opts, k, gamma[k], sample.p[k], R_target, pred, qk, err,
-                             Jx, path.unit)
-        residual = max(residual, err)
-        q[k] = qk
-        dq[k], ddq[k], dddq[k], tool_dp[k], tool_ddp[k] = tm.derivatives(
-            qk, Jx, r1[k], r2[k], r3[k]
-        )
+    solved = None
+    if chain_of(robot.model, robot.tool_frame_id) is not None:
+        solved = _solve_batched(robot, tm, sample, opts, path.unit)
+    if solved is None:
+        # No batched chain, or a node fails: node by node, which names the first failure.
+        solved = _solve_sequential(robot, tm, sample, opts, path.unit)
+    q, dq, ddq, dddq, tool_dp, tool_ddp, sig, residual = solved
     log.info(
-        "joint path: %d nodes, residual %.2e, min singular value %.3g", n, residual, sig.min()
+        "joint path: %d nodes, residual %.2e, min singular value %.3g", gamma.size, residual,
+        sig.min(),
     )
     return JointPath(
         gamma=gamma,

@@ -19,6 +19,7 @@ derivative). Nothing is finite-differenced.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -58,6 +59,11 @@ class PathSample:
     w: np.ndarray | None = None
     dw: np.ndarray | None = None
     ddw: np.ndarray | None = None
+
+    def subset(self, index: np.ndarray) -> PathSample:
+        """The sample at some of its points (index into its N points)."""
+        return PathSample(**{f.name: None if getattr(self, f.name) is None
+                             else getattr(self, f.name)[index] for f in dataclasses.fields(self)})
 
     def motion(self, order: int) -> np.ndarray:
         """The 6-D [linear; angular] world-aligned task derivative of a given order (N, 6).
@@ -191,19 +197,14 @@ class SlerpOrientation(Orientation):
         else:
             s, ds, dds, ddds = _smoothstep7(local)
         dudg = nseg / gamma_end
-        R = np.empty((u.size, 3, 3))
-        w = np.empty((u.size, 3))
-        dw = np.empty((u.size, 3))
-        ddw = np.empty((u.size, 3))
-        for i in range(u.size):
-            a = self.rotations[seg[i]]
-            step = self.steps[seg[i]]
-            R[i] = a @ Rotation.from_rotvec(s[i] * step).as_matrix()
-            # R = A exp(s [k]θ) with a fixed axis: its world angular velocity is A k θ ds/dγ.
-            axis_world = a @ step
-            w[i] = axis_world * ds[i] * dudg
-            dw[i] = axis_world * dds[i] * dudg**2
-            ddw[i] = axis_world * ddds[i] * dudg**3
+        A = np.array(self.rotations[:-1])[seg]  # each segment's start (N, 3, 3)
+        steps = np.array(self.steps)[seg]  # and its rotation vector k θ (N, 3)
+        R = A @ Rotation.from_rotvec(s[:, None] * steps).as_matrix()
+        # R = A exp(s [k]θ) with a fixed axis: its world angular velocity is A k θ ds/dγ.
+        axis_world = np.einsum("kij,kj->ki", A, steps)
+        w = axis_world * (ds * dudg)[:, None]
+        dw = axis_world * (dds * dudg**2)[:, None]
+        ddw = axis_world * (ddds * dudg**3)[:, None]
         return R, w, dw, ddw
 
 

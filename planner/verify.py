@@ -3,12 +3,15 @@
 Nothing here uses the dynamics tables or the optimiser's model functions for the quantities it
 checks: at every instant of a grid much denser than the optimiser's, the joint path is
 recomputed by inverse kinematics at the exact γ(t) (by continuation in time from the robot's
-initial configuration, each Newton solve started from a Taylor prediction of the previous
-instant's solution), the torque by ``pin.rnea``, its rate by ``pin.computeRNEADerivatives``
-and ``pin.crba`` ((∂τ/∂q) q̇ + (∂τ/∂v) q̈ + M q⃛), friction and contact from their definitions
-with the contact Jacobian's time variation from Pinocchio's LOCAL_WORLD_ALIGNED convention
-(the tables use the WORLD one), and every limited quantity from that direct motion through the
-limits' own definitions (planner.limits: the drive equations, the tool's speed).
+initial configuration over every few instants, each Newton solve started from a Taylor
+prediction of the previous one's solution; the instants between them start from their nearest
+one's and are solved all at once with the tool chain's batched kinematics, planner.chain), the
+tool placed there by Pinocchio, the torque by ``pin.rnea``, its rate by
+``pin.computeRNEADerivatives`` ((∂τ/∂q) q̇ + (∂τ/∂v) q̈ + M q⃛, M = ∂τ/∂q̈), friction and
+contact from their definitions with the contact Jacobian's time variation from Pinocchio's
+LOCAL_WORLD_ALIGNED convention (the tables use the WORLD one), and every limited quantity
+from that direct motion through the limits' own definitions (planner.limits: the drive
+equations, the tool's speed).
 
 A smooth quantity can peak between two instants of any grid. So after the grid, every local
 maximum of |value|/bound that comes near its bound is bracketed by its neighbouring instants
@@ -44,6 +47,8 @@ IK_ACCEPT = 1e-10
 LOCATE_WITHIN = 1e-3
 #: Tolerance of the located peak's time, relative to t_f.
 LOCATE_XATOL = 1e-7
+#: Newton's continuation visits every this many instants; the others start from the nearest.
+CONTINUATION_STRIDE = 8
 
 
 @dataclass
@@ -161,7 +166,7 @@ class DirectModel:
         self.opts = plan.dynamics.joint_path.options
         self.fid = robot.tool_frame_id
         self.nq = robot.nq
-        # crba fills the upper triangle (all of it in some Pinocchio versions): mirror it.
+        # ∂τ/∂q̈ = M comes with its upper triangle filled: mirror it.
         self._lower = np.tril(np.ones((self.nq, self.nq), dtype=bool), -1)
 
     def evaluate(
@@ -200,7 +205,11 @@ class DirectModel:
         qd = d1 * gd_
         qdd = d2 * gd_**2 + d1 * gdd_
         qddd = d3 * gd_**3 + 3 * d2 * gd_ * gdd_ + d1 * gddd_
-        torque, torque_rate, contact, contact_rate = self._dynamics(q, qd, qdd, qddd)
+        torque, torque_rate, contact, contact_rate, placed_p, placed_R = self._dynamics(
+            q, qd, qdd, qddd)
+        if not self.given:
+            # The tool where Pinocchio puts it at the solved q (the solve used planner.chain).
+            tool_p, tool_R = placed_p, placed_R if tool_R is not None else None
         out = {"q": q, "qd": qd, "qdd": qdd, "qddd": qddd, "d1": d1, "d2": d2, "d3": d3}
         # Drive torque: rigid body, then friction, then contact.
         for j, spec in enumerate(robot.joints):
@@ -258,49 +267,50 @@ class DirectModel:
         """
         if self.given is not None:
             return self._given_joint_path(g, sample)
-        robot, data, tm, fid, opts = self.robot, self.data, self.tm, self.fid, self.opts
-        K, nq = g.size, self.nq
+        pose = self.robot.is_pose_task
+        if anchors is None:
+            anchors = self._continuation(t, g, sample, start)
+        seeds = _predictions(anchors, g)
+        target_R = sample.rotation if pose else None
+        q, err, Jx, tool_p, tool_R = self.tm.newton_batch(seeds, sample.p, target_R, self.opts)
+        for k in np.flatnonzero(err > IK_ACCEPT)[:1]:
+            raise _missed(err[k], t[k], g[k])
+        d1, d2, d3, _, _ = self.tm.derivatives_batch(
+            q, Jx, sample.motion(1), sample.motion(2), sample.motion(3))
+        return q, d1, d2, d3, tool_p, tool_R if pose else None
+
+    def _continuation(self, t: np.ndarray, g: np.ndarray, sample: PathSample,
+                      start: Anchor | None) -> list[Anchor]:
+        """Verified points along increasing instants, one per instant, to start Newton from.
+
+        Newton runs by continuation over every CONTINUATION_STRIDE-th instant (and the last):
+        each starts from a fourth-order Taylor prediction of the previous one's solution,
+        with q'''' from a difference of q'''. Every instant then gets its nearest such point.
+        """
+        robot, tm, opts = self.robot, self.tm, self.opts
+        K = g.size
+        idx = np.unique(np.r_[np.arange(0, K, CONTINUATION_STRIDE), K - 1])
         pose = robot.is_pose_task
-        r1, r2, r3 = sample.motion(1), sample.motion(2), sample.motion(3)
-        q, d1, d2, d3 = (np.empty((K, nq)) for _ in range(4))
-        tool_p = np.empty((K, 3))
-        tool_R = np.empty((K, 3, 3)) if pose else None
-        zero = np.zeros(nq)
-        # The continuation's last point: γ, q, q', q'', q''' and an estimate of q''''.
-        last = None if start is None else (
-            start.gamma, start.q, start.d1, start.d2, start.d3,
-            zero if start.d4 is None else start.d4)
-        for k in range(K):
+        r1, r2, r3 = (sample.motion(i) for i in (1, 2, 3))
+        zero = np.zeros(self.nq)
+        last = start
+        points = []
+        for k in idx:
             gk = g[k]
-            if anchors is not None:
-                seed = anchors[k].predict(gk)
-            elif last is None:
-                seed = robot.initial_configuration
-            else:
-                g0, q0, p1, p2, p3, p4 = last
-                h = gk - g0
-                seed = q0 + h * (p1 + h / 2 * (p2 + h / 3 * (p3 + h / 4 * p4)))
+            seed = robot.initial_configuration if last is None else last.predict(gk)
             qk, err, Jx = tm.newton(seed, sample.p[k], sample.rotation[k] if pose else None,
                                     opts)
             if err > IK_ACCEPT:
-                raise KinematicsError(
-                    f"verification: inverse kinematics misses the path by {err:.3g} m (or rad) "
-                    f"at t = {t[k]:.6g} s, γ = {gk:.6g}; increase PlanOptions.nodes",
-                    where={"t": float(t[k]), "gamma": float(gk)}, options=("nodes",),
-                )
+                raise _missed(err, t[k], gk)
             a1, a2, a3, _, _ = tm.derivatives(qk, Jx, r1[k], r2[k], r3[k])
-            if anchors is None:
-                # q'''' from the last two q''': the prediction error drops to O(Δγ⁵), so
-                # Newton mostly stops at its first check.
-                a4 = zero if last is None or gk == last[0] else (a3 - last[4]) / (gk - last[0])
-                last = (gk, qk, a1, a2, a3, a4)
-            q[k], d1[k], d2[k], d3[k] = qk, a1, a2, a3
-            # derivatives() ends with the frame placements at qk: the tool where q puts it.
-            M_tool = data.oMf[fid]
-            tool_p[k] = M_tool.translation
-            if pose:
-                tool_R[k] = M_tool.rotation
-        return q, d1, d2, d3, tool_p, tool_R
+            # q'''' from the last two q''': the prediction error drops to O(Δγ⁵).
+            a4 = zero if last is None or gk == last.gamma else (a3 - last.d3) / (gk - last.gamma)
+            last = Anchor(float(gk), qk, a1, a2, a3, a4)
+            points.append(last)
+        nearest = np.minimum(np.rint(np.arange(K) / CONTINUATION_STRIDE).astype(int),
+                             idx.size - 1)
+        nearest[idx[-1]] = idx.size - 1  # the last instant is a point of its own
+        return [points[i] for i in nearest]
 
     def _given_joint_path(self, g: np.ndarray, sample: PathSample) -> tuple[Any, ...]:
         """q(γ) and its derivatives from the joint-space path itself, and the tool there.
@@ -324,29 +334,35 @@ class DirectModel:
 
         Returns:
             τ_rb and dτ_rb/dt, then the contact's τ and dτ/dt (zero without contact), each
-            (K, nq), in N m (N) and N m/s (N/s).
+            (K, nq), in N m (N) and N m/s (N/s); the tool frame's world position (K, 3), m,
+            and rotation (K, 3, 3) at q.
         """
         model, data, fid, nq, lower = self.model, self.data, self.fid, self.nq, self._lower
         K = q.shape[0]
         contact = self.robot.contact
-        torque, torque_rate = np.empty((K, nq)), np.empty((K, nq))
+        torque, tool_p, tool_R = np.empty((K, nq)), np.empty((K, 3)), np.empty((K, 3, 3))
         if contact.force > 0:
             J, dJ = np.empty((K, 3, nq)), np.empty((K, 3, nq))
+        Dq, Dv, M = (np.empty((K, nq, nq)) for _ in range(3))
         for k in range(K):
             qk, qdk, qddk = q[k], qd[k], qdd[k]
             torque[k] = pin.rnea(model, data, qk, qdk, qddk)
-            dq_, dv_, _ = pin.computeRNEADerivatives(model, data, qk, qdk, qddk)
-            rate = dq_ @ qdk + dv_ @ qddk  # before crba, which reuses the same Data
-            M = pin.crba(model, data, qk)
-            torque_rate[k] = rate + np.where(lower, M.T, M) @ qddd[k]
+            Dq[k], Dv[k], M[k] = pin.computeRNEADerivatives(model, data, qk, qdk, qddk)
+            # The derivatives' pass leaves the joints' world placements at qk: the tool there.
+            placed = pin.updateFramePlacement(model, data, fid)
+            tool_p[k], tool_R[k] = placed.translation, placed.rotation
             if contact.force > 0:
                 pin.computeJointJacobiansTimeVariation(model, data, qk, qdk)
                 pin.updateFramePlacements(model, data)
                 J[k] = motion_matrix(pin.getFrameJacobian(model, data, fid, LWA), nq)[:3]
                 dJ[k] = motion_matrix(
                     pin.getFrameJacobianTimeVariation(model, data, fid, LWA), nq)[:3]
+        M = np.where(lower, M.transpose(0, 2, 1), M)
+        torque_rate = (np.einsum("kij,kj->ki", Dq, qd) + np.einsum("kij,kj->ki", Dv, qdd)
+                       + np.einsum("kij,kj->ki", M, qddd))
         if contact.force <= 0:
-            return torque, torque_rate, np.zeros((K, nq)), np.zeros((K, nq))
+            zero = np.zeros((K, nq))
+            return torque, torque_rate, zero, zero, tool_p, tool_R
         # μ f_n Jᵀ v / sqrt(|v|² + ε²) and its time derivative, all instants at once.
         v = np.einsum("kij,kj->ki", J, qd)
         a = np.einsum("kij,kj->ki", J, qdd) + np.einsum("kij,kj->ki", dJ, qd)
@@ -357,7 +373,25 @@ class DirectModel:
             (np.einsum("kij,ki->kj", dJ, v) + np.einsum("kij,ki->kj", J, a)) / den
             - Jv * np.einsum("ki,ki->k", v, a)[:, None] / den**3
         )
-        return torque, torque_rate, contact_torque, contact_rate
+        return torque, torque_rate, contact_torque, contact_rate, tool_p, tool_R
+
+
+def _missed(err: float, t: float, gamma: float) -> KinematicsError:
+    """The error of a Newton solve that stops short of the path at an instant."""
+    return KinematicsError(
+        f"verification: inverse kinematics misses the path by {err:.3g} m (or rad) at "
+        f"t = {t:.6g} s, γ = {gamma:.6g}; increase PlanOptions.nodes",
+        where={"t": float(t), "gamma": float(gamma)}, options=("nodes",),
+    )
+
+
+def _predictions(anchors: list[Anchor], g: np.ndarray) -> np.ndarray:
+    """Each anchor's Taylor prediction at its γ (:meth:`Anchor.predict`, all at once)."""
+    g0 = np.array([a.gamma for a in anchors])
+    q, d1, d2, d3 = (np.array([getattr(a, n) for a in anchors]) for n in ("q", "d1", "d2", "d3"))
+    d4 = np.array([np.zeros_like(a.d3) if a.d4 is None else a.d4 for a in anchors])
+    h = (g - g0)[:, None]
+    return q + h * (d1 + h / 2 * (d2 + h / 3 * (d3 + h / 4 * d4)))
 
 
 def anchor(d: dict[str, np.ndarray], k: int) -> Anchor:
