@@ -15,7 +15,7 @@ and their γ-derivatives come from ``computeRNEADerivatives``::
 so that dτ_rb/dt = m'γ̇γ̈ + mγ⃛ + c'γ̇³ + 2cγ̇γ̈ + g'γ̇ exactly. Friction needs q', q''; the tool
 contact needs j = J_linᵀ p' and s = |p'|² (p' the tool's world velocity per unit γ) and their
 derivatives, the tool's speed |p'| γ̇ the table |p'|. The tables are interpolated in γ by cubic
-B-splines (CasADi ``interpolant``), usable both numerically and inside a CasADi problem.
+B-splines (scipy fits them, CasADi evaluates them), numerically and inside a CasADi problem.
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 import pinocchio as pin
+from scipy.interpolate import make_interp_spline
 
 from planner import backend
 from planner.kinematics import JointPath, motion_matrix
@@ -97,6 +98,13 @@ def tabulate(robot: Robot, jp: JointPath) -> dict[str, np.ndarray]:
     return out
 
 
+def _bspline(g: ca.MX, spline: Any) -> ca.MX:
+    """A scipy BSpline with vector values, evaluated by CasADi at the scalar g."""
+    n = spline.t.size - spline.k - 1  # a derivative's c keeps padding rows past these
+    coeffs = ca.DM(np.ascontiguousarray(spline.c[:n]).ravel(order="C"))
+    return ca.bspline(g, coeffs, [spline.t.tolist()], [spline.k], spline.c.shape[1], {})
+
+
 #: Mapped functions a path keeps (PathDynamics.mapped).
 MAPS_KEPT = 48
 
@@ -122,9 +130,19 @@ class PathDynamics:
         self._sizes = [self.tables[k].shape[0] for k in self._names]
         stacked = np.vstack([self.tables[k] for k in self._names])  # (width, N)
         self.width = stacked.shape[0]
-        # Cubic B-spline through the nodes: C², so IPOPT gets exact, continuous Hessians.
-        self.interpolant = ca.interpolant(
-            "path_tables", "bspline", [self.gamma], stacked.T.ravel(order="C")
+        # Cubic B-spline through the nodes (not-a-knot): C², so IPOPT gets exact, continuous
+        # Hessians. scipy fits it once; CasADi evaluates it (zero outside [0, γ_f]).
+        spline = make_interp_spline(self.gamma, stacked.T, k=3)
+        g = ca.MX.sym("gamma")
+        self.interpolant = ca.Function("path_tables", [g], [_bspline(g, spline)], ["gamma"],
+                                       ["tables"])
+        # Its derivatives as splines of their own: three plain lookups, far cheaper than
+        # CasADi's derivatives of the first.
+        self.interpolant_derivatives = ca.Function(
+            "path_tables_derivatives", [g],
+            [_bspline(g, spline), _bspline(g, spline.derivative(1)),
+             _bspline(g, spline.derivative(2))],
+            ["gamma"], ["tables", "d_tables", "dd_tables"],
         )
 
     @property

@@ -244,12 +244,7 @@ def _symbolic_derivatives(dynamics: PathDynamics) -> dict[str, ca.Function]:
         return cache["symbolic_derivatives"]
     model, _ = sample_functions(dynamics)
     width = dynamics.width
-    gam = ca.MX.sym("gamma")
-    t0 = dynamics.interpolant(gam)
-    t1 = ca.jacobian(t0, gam)
-    t2 = ca.jacobian(t1, gam)
-    tables_at = ca.Function("tables_at", [gam], [t0, t1, t2], ["gamma"],
-                            ["tables", "d_tables", "dd_tables"])
+    tables_at = dynamics.interpolant_derivatives
     T = [ca.SX.sym(n, width) for n in ("tables", "d_tables", "dd_tables")]
     delta, g1, g2, g3, tf = (ca.SX.sym(n) for n in ("delta", "g1", "g2", "g3", "t_f"))
     lim, sq = model(T[0] + T[1] * delta + T[2] * (delta**2 / 2), g1, g2, g3, tf)
