@@ -38,7 +38,10 @@ _AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
 
 
 def _axis(joint: pin.JointModel) -> tuple[str, np.ndarray] | None:
-    """('R' or 'P', unit axis) of a revolute or prismatic joint, or None for other types."""
+    """('R' or 'P', unit axis) of a revolute or prismatic joint, else None.
+
+    None also for an unaligned joint whose axis is not a unit vector.
+    """
     name = joint.shortname()
     for kind, prefix in (("R", "JointModelR"), ("P", "JointModelP")):
         if name in (prefix + "X", prefix + "Y", prefix + "Z"):
@@ -46,7 +49,9 @@ def _axis(joint: pin.JointModel) -> tuple[str, np.ndarray] | None:
     unaligned = {"JointModelRevoluteUnaligned": "R", "JointModelPrismaticUnaligned": "P"}
     if name in unaligned:
         axis = np.asarray(joint.extract().axis, dtype=float)
-        return unaligned[name], axis / np.linalg.norm(axis)
+        # Pinocchio takes the axis as given; its rotation is a rotation for a unit axis only.
+        if abs(float(np.linalg.norm(axis)) - 1.0) <= 1e-12:
+            return unaligned[name], axis
     return None
 
 
