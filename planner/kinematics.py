@@ -419,6 +419,9 @@ def tool_motions(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:func:`tool_motion` of the robot's tool frame at K instants.
 
+    With the robot's batched chain (planner.chain), all instants at once; without, instant by
+    instant with Pinocchio.
+
     Args:
         robot: The robot.
         q: Joint positions (K, nq), rad or m.
@@ -431,10 +434,23 @@ def tool_motions(
         Position (m), velocity (m/s), acceleration (m/s²) and jerk (m/s³), each (K, 3).
     """
     model = robot.model
-    data = model.createData()
-    rows = [tool_motion(model, data, robot.tool_frame_id, q[k], qd[k], qdd[k], qddd[k])
-            for k in range(q.shape[0])]
-    return tuple(np.array([r[i] for r in rows]).reshape(-1, 3) for i in range(4))
+    chain = chain_of(model, robot.tool_frame_id)
+    if chain is None:
+        data = model.createData()
+        rows = [tool_motion(model, data, robot.tool_frame_id, q[k], qd[k], qdd[k], qddd[k])
+                for k in range(q.shape[0])]
+        return tuple(np.array([r[i] for r in rows]).reshape(-1, 3) for i in range(4))
+    q, qd, qdd, qddd = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (q, qd, qdd, qddd))
+    p, _, J = chain.evaluate(chain.pose, q)
+    (drift2,) = chain.evaluate(chain.accel, q, qd)
+    (drift3,) = chain.evaluate(chain.jerk, q, qd, qdd)
+    J_lin = J[:, :3]
+
+    def along(d: np.ndarray) -> np.ndarray:
+        return np.einsum("kij,kj->ki", J_lin, d)
+
+    return (p[:, :, 0], along(qd), along(qdd) + drift2[:, :3, 0],
+            along(qddd) + drift3[:, :3, 0])
 
 
 def exact_configurations(
@@ -458,17 +474,16 @@ def exact_configurations(
         KinematicsError: If Newton does not reach the path (1e-10 m or rad) at a point.
     """
     tm = TaskMap.for_joint_path(robot, joint_path)
-    out = np.empty_like(np.asarray(q_guess, dtype=float))
-    for k in range(out.shape[0]):
-        R_target = sample.rotation[k] if robot.is_pose_task else None
-        out[k], err, _ = tm.newton(q_guess[k], sample.p[k], R_target, joint_path.options)
-        if err > 1e-10:
-            raise KinematicsError(
-                f"inverse kinematics misses the path by {err:.3g} m (or rad) at "
-                f"γ = {sample.gamma[k]:.6g}: the joint-path grid is too coarse there; "
-                "increase PlanOptions.nodes",
-                where={"gamma": float(sample.gamma[k])}, options=("nodes",),
-            )
+    R_target = sample.rotation if robot.is_pose_task else None
+    out, err, _, _, _ = tm.newton_batch(np.asarray(q_guess, dtype=float), sample.p, R_target,
+                                        joint_path.options)
+    for k in np.flatnonzero(err > 1e-10)[:1]:
+        raise KinematicsError(
+            f"inverse kinematics misses the path by {err[k]:.3g} m (or rad) at "
+            f"γ = {sample.gamma[k]:.6g}: the joint-path grid is too coarse there; "
+            "increase PlanOptions.nodes",
+            where={"gamma": float(sample.gamma[k])}, options=("nodes",),
+        )
     return out
 
 

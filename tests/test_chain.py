@@ -191,3 +191,18 @@ def test_batched_newton_equals_pinocchios_newton() -> None:
 def test_the_chain_is_built_once_per_model() -> None:
     model, fid = unaligned_model()
     assert chain_module.chain_of(model, fid) is chain_module.chain_of(model, fid)
+
+
+@pytest.mark.parametrize("name", ["scara", "ur5", "panda"])
+def test_batched_tool_motions_equal_pinocchios(name: str) -> None:
+    robot = load_robot(ROOT / "robots" / f"{name}.yaml")
+    q, qd, qdd = random_states(robot.model, 25, seed=8)
+    qddd = np.random.default_rng(9).normal(size=qd.shape)
+    batched = kinematics.tool_motions(robot, q, qd, qdd, qddd)
+    data = robot.model.createData()
+    for k in range(q.shape[0]):
+        ref = kinematics.tool_motion(robot.model, data, robot.tool_frame_id, q[k], qd[k],
+                                     qdd[k], qddd[k])
+        for got, want in zip(batched, ref, strict=True):
+            np.testing.assert_allclose(got[k], want, rtol=0,
+                                       atol=1e-12 * max(1.0, np.abs(want).max()))
