@@ -666,7 +666,7 @@ def _exact_derivatives(
     derivs = (lifted[1, :], lifted[2, :], lifted[3, :], ca.repmat(tf, 1, K))
     phi, jm = mapped("phi")(*tables, *derivs)
     g = rows_fn(w, phi)  # the rows from the values φ's function gives with its Jacobian
-    jac = A + ca.mtimes(P, ca.mtimes(_block_jacobian(jm, K, m), Z))
+    jac = A + ca.mtimes(ca.mtimes(P, _block_jacobian(jm, K, m)), Z)
     p = ca.MX.sym("p", 0, 1)
     jac_g = ca.Function("jac_g", [w, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
