@@ -585,11 +585,14 @@ def _plan_signals(
     volt = np.nan_to_num(volt)
     c_u, c_t, x = [], [], [pieces[0][:1]]
     start = 0
+    nq = volt.shape[1]
     for ts in pieces:
         sl = slice(start, start + ts.size)
         start += ts.size
-        c_u.append(CubicSpline(ts, volt[sl], axis=0).c)
-        c_t.append(CubicSpline(ts, torque[sl], axis=0).c)
+        # Both signals in one spline: the same solve per column, half the calls.
+        c = CubicSpline(ts, np.hstack([volt[sl], torque[sl]]), axis=0).c
+        c_u.append(c[:, :, :nq])
+        c_t.append(c[:, :, nq:])
         x.append(ts[1:])
     x = np.concatenate(x)
     u = PiecewiseCubic(np.concatenate(c_u, axis=1), x)
