@@ -114,10 +114,14 @@ class Chain:
     compilations: dict[str, codegen.Compilation] = field(default_factory=dict, repr=False)
     compiled: dict[str, ca.Function] = field(default_factory=dict, repr=False)
 
-    def __post_init__(self) -> None:
-        # Compiled in the background (planner.codegen); interpreted until the compiler is done.
+    def start_compiling(self) -> None:
+        """Start compiling the functions in the background (planner.codegen), once.
+
+        Until a compiler has finished, :meth:`evaluate` interprets its function.
+        """
         for fn in (self.pose, self.accel, self.jerk):
-            self.compilations[fn.name()] = codegen.Compilation(fn)
+            if fn.name() not in self.compilations and fn.name() not in self.compiled:
+                self.compilations[fn.name()] = codegen.Compilation(fn)
 
     def evaluate(self, fn: ca.Function, *args: np.ndarray) -> list[np.ndarray]:
         """One of the functions at K instants (compiled once its compiler has finished).

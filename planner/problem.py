@@ -22,6 +22,7 @@ import casadi as ca
 import numpy as np
 
 from planner import backend, codegen
+from planner.chain import chain_of
 from planner.dynamics import PathDynamics, evaluate
 from planner.limits import Limit, pointwise_limits, rms_limits
 from planner.timing import Timing, sparse_dm
@@ -232,9 +233,20 @@ def start_compiling(dynamics: PathDynamics) -> None:
 
 
 def _compiled(dynamics: PathDynamics, name: str) -> ca.Function:
-    """The compiled copy of one of :func:`start_compiling`'s functions (or the function)."""
+    """The compiled copy of one of :func:`start_compiling`'s functions (or the function).
+
+    Once all of them are there, the robot's chain (planner.chain, for the verification's
+    kinematics) starts compiling: not before, so that its compilers do not hold up these.
+    """
     start_compiling(dynamics)
-    return dynamics.cache["compilations"][name].result()
+    jobs = dynamics.cache["compilations"]
+    fn = jobs[name].result()
+    if all(job.ready() for job in jobs.values()):
+        robot = dynamics.robot
+        chain = chain_of(robot.model, robot.tool_frame_id)
+        if chain is not None:
+            chain.start_compiling()
+    return fn
 
 
 def _symbolic_derivatives(dynamics: PathDynamics) -> dict[str, ca.Function]:

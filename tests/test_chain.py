@@ -133,6 +133,8 @@ def test_compiled_chain_equals_the_interpreted() -> None:
     chain = build_chain(model, fid)
     q, d1, d2 = random_states(model, 20, seed=3)
     interpreted = [chain.evaluate(chain.jerk, q, d1, d2)[0], *chain.evaluate(chain.pose, q)]
+    assert not chain.compilations  # none until asked for
+    chain.start_compiling()
     deadline = time.monotonic() + 120
     while chain.compilations and time.monotonic() < deadline:
         for job in chain.compilations.values():
