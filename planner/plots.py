@@ -391,6 +391,56 @@ def _render_one(i: int) -> Path:
     return _makers()[i](plan, traj, out_dir / FIGURES[i])
 
 
+class FigureJob:
+    """The figures of a plan on their way (see :func:`start_figures`).
+
+    Forked workers render them while this process goes on; :meth:`result` waits for them.
+    """
+
+    def __init__(self, plan: Plan, traj: Trajectory, out_dir: Path, workers: int) -> None:
+        global _JOB
+        self.job = (plan, traj, Path(out_dir))
+        self.pool: ProcessPoolExecutor | None = None
+        self.futures: dict[int, Any] = {}
+        workers = min(workers, os.cpu_count() or 1, len(FIGURES))
+        if workers > 1 and "fork" in multiprocessing.get_all_start_methods():
+            _JOB = self.job
+            self.pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"),
+                                            initializer=_worker_signals)
+            # The drive and joint figures have the most panels: they go first.
+            self.futures = {i: self.pool.submit(_render_one, i) for i in (4, 2, 1, 3, 0)}
+
+    def result(self) -> list[Path]:
+        """The PNG files, in FIGURES order (rendered here if there are no workers)."""
+        plan, traj, out_dir = self.job
+        if self.pool is not None:
+            try:
+                return [self.futures[i].result() for i in range(len(FIGURES))]
+            except BrokenProcessPool as exc:  # a worker died; a figure's own error propagates
+                log.warning("figures: worker processes failed (%s); rendering them here", exc)
+            finally:
+                self.close()
+        return [make(plan, traj, out_dir / name) for name, make in zip(FIGURES, _makers(),
+                                                                        strict=True)]
+
+    def close(self) -> None:
+        """Stop the workers (waiting for none still queued)."""
+        global _JOB
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+            self.pool = None
+            _JOB = None
+
+
+def start_figures(plan: Plan, traj: Trajectory, out_dir: Path, workers: int = 1) -> FigureJob:
+    """Start rendering every figure of a plan into a folder; see :func:`write_figures`.
+
+    With ``workers`` > 1 (and ``fork``), forked processes render them while the caller goes
+    on with other work; call ``result()`` for the files, or ``close()`` to give up.
+    """
+    return FigureJob(plan, traj, out_dir, workers)
+
+
 def write_figures(plan: Plan, traj: Trajectory, out_dir: Path, workers: int = 1) -> list[Path]:
     """Write every figure of a plan into a folder.
 
@@ -410,21 +460,4 @@ def write_figures(plan: Plan, traj: Trajectory, out_dir: Path, workers: int = 1)
     Returns:
         The PNG files written, in FIGURES order.
     """
-    global _JOB
-    out_dir = Path(out_dir)
-    workers = min(workers, os.cpu_count() or 1, len(FIGURES))
-    if workers > 1 and "fork" in multiprocessing.get_all_start_methods():
-        # The drive and joint figures have the most panels: they go first.
-        order = [4, 2, 1, 3, 0]
-        _JOB = (plan, traj, out_dir)
-        try:
-            with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"),
-                                     initializer=_worker_signals) as ex:
-                done = dict(zip(order, ex.map(_render_one, order), strict=True))
-            return [done[i] for i in range(len(FIGURES))]
-        except BrokenProcessPool as exc:  # a worker died; a figure's own error propagates
-            log.warning("figures: worker processes failed (%s); rendering them here", exc)
-        finally:
-            _JOB = None
-    return [make(plan, traj, out_dir / name) for name, make in zip(FIGURES, _makers(),
-                                                                    strict=True)]
+    return start_figures(plan, traj, out_dir, workers).result()

@@ -992,18 +992,29 @@ def plan(
         else:
             result.bound_error = bound_error
     if opts.simulate:
-        from planner.simulate import simulate
-
-        try:
-            result.simulation = simulate(result)
-        except PlannerError as exc:
-            result.simulation_error = str(exc)
-            log.warning("simulation not available: %s", exc)
-        else:
-            if progress:
-                progress("simulate",
-                         {"max_joint_deviation": result.simulation.max_joint_deviation})
+        attach_simulation(result, progress)
     return result
+
+
+def attach_simulation(result: Plan, progress: Progress | None = None) -> None:
+    """Simulate a plan open loop (planner.simulate) into ``result.simulation``.
+
+    A failing simulation never fails the plan: its message goes to ``simulation_error``.
+
+    Args:
+        result: The plan.
+        progress: Called as progress("simulate", {max_joint_deviation}) when it is done.
+    """
+    from planner.simulate import simulate
+
+    try:
+        result.simulation = simulate(result)
+    except PlannerError as exc:
+        result.simulation_error = str(exc)
+        log.warning("simulation not available: %s", exc)
+    else:
+        if progress:
+            progress("simulate", {"max_joint_deviation": result.simulation.max_joint_deviation})
 
 
 def _verified_plan(
@@ -1044,4 +1055,5 @@ def _verified_plan(
     return result
 
 
-__all__ = ["METHODS", "BSplineOptions", "PaperOptions", "PlanOptions", "plan", "prepare"]
+__all__ = ["METHODS", "BSplineOptions", "PaperOptions", "PlanOptions", "attach_simulation", "plan",
+           "prepare"]

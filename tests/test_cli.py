@@ -91,8 +91,11 @@ def test_quick_run_succeeds_and_summarises(quick_run: tuple[int, str, Path]) -> 
     assert f"{report['t_f']:.6g} s" in out
     # Progress is shown (not --quiet): the planner's stages, before the summary.
     progress = out.split("model ")[0]
-    for stage in ("tabulate", "solve", "refine", "verify"):
+    for stage in ("tabulate", "solve", "refine", "verify", "simulate"):
         assert f"] {stage}: " in progress, stage
+    # The simulation runs after planning, beside the outputs: its result is in the report.
+    assert np.isfinite(report["simulation"]["max_joint_deviation_rad"])
+    assert "simulation    open-loop" in out
 
 
 def test_quick_run_csv(quick_run: tuple[int, str, Path]) -> None:
@@ -165,6 +168,8 @@ def test_run_with_config_plots_and_html(tmp_path: Path, capsys: pytest.CaptureFi
     }
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
     assert report["model"]["config"] == str(config)
+    # Simulated while the figures rendered in their workers.
+    assert report["simulation"]["max_joint_deviation_rad"] < 1e-6
 
 
 def test_help(capsys: pytest.CaptureFixture[str]) -> None:
