@@ -19,7 +19,6 @@ from typing import Any, ClassVar
 import casadi as ca
 import numpy as np
 from scipy.interpolate import BSpline
-from scipy.sparse import csc_matrix
 
 from planner.errors import ConfigError
 
@@ -28,11 +27,14 @@ FIXED_END = 4  # control points fixed at each end: γ and its first three deriva
 
 def sparse_dm(a: np.ndarray) -> ca.DM:
     """A CasADi sparse matrix holding the non-zeros of a dense numpy array."""
-    sp = csc_matrix(np.where(np.abs(a) > 0.0, a, 0.0))
-    sp.eliminate_zeros()
+    a = np.atleast_2d(np.asarray(a, dtype=float))
+    at = a.T  # column-major order of a: CasADi's compressed columns
+    cols, rows = np.nonzero(at != 0.0)
+    colind = np.zeros(a.shape[1] + 1, dtype=np.int64)
+    np.cumsum(np.bincount(cols, minlength=a.shape[1]), out=colind[1:])
     # Lists, not arrays: SWIG converts a numpy index array element by element (40x slower).
-    pattern = ca.Sparsity(sp.shape[0], sp.shape[1], sp.indptr.tolist(), sp.indices.tolist())
-    return ca.DM(pattern, sp.data.tolist())
+    pattern = ca.Sparsity(a.shape[0], a.shape[1], colind.tolist(), rows.tolist())
+    return ca.DM(pattern, at[cols, rows].tolist())
 
 
 @dataclass(frozen=True)
