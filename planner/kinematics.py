@@ -477,7 +477,9 @@ def exact_configurations(
     R_target = sample.rotation if robot.is_pose_task else None
     out, err, _, _, _ = tm.newton_batch(np.asarray(q_guess, dtype=float), sample.p, R_target,
                                         joint_path.options)
-    for k in np.flatnonzero(err > 1e-10)[:1]:
+    missed = np.flatnonzero(err > 1e-10)
+    if missed.size:
+        k = missed[0]
         raise KinematicsError(
             f"inverse kinematics misses the path by {err[k]:.3g} m (or rad) at "
             f"γ = {sample.gamma[k]:.6g}: the joint-path grid is too coarse there; "
@@ -628,6 +630,22 @@ def _solve_sequential(robot: Robot, tm: TaskMap, sample: PathSample, opts: IKOpt
     return q, dq, ddq, dddq, tool_dp, tool_ddp, sig, residual
 
 
+def continuation_nodes(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The nodes a batched solve visits by continuation, and each node's nearest of them.
+
+    Args:
+        n: Number of nodes (or instants), in order along the path.
+
+    Returns:
+        The visited nodes (every CONTINUATION_STRIDE-th, and the last), and for every node the
+        index into them of the nearest (n,).
+    """
+    idx = np.unique(np.r_[np.arange(0, n, CONTINUATION_STRIDE), n - 1])
+    nearest = np.minimum(np.rint(np.arange(n) / CONTINUATION_STRIDE).astype(int), idx.size - 1)
+    nearest[idx[-1]] = idx.size - 1  # the last node is visited itself
+    return idx, nearest
+
+
 def _solve_batched(robot: Robot, tm: TaskMap, sample: PathSample, opts: IKOptions,
                    unit: str) -> tuple[Any, ...] | None:
     """The joint path by continuation over every few nodes, then all other nodes at once.
@@ -640,15 +658,12 @@ def _solve_batched(robot: Robot, tm: TaskMap, sample: PathSample, opts: IKOption
         As :func:`_solve_sequential`, or None if a node fails a check (the sequential solve
         then names the first failure).
     """
-    n = sample.gamma.size
-    idx = np.unique(np.r_[np.arange(0, n, CONTINUATION_STRIDE), n - 1])
+    idx, nearest = continuation_nodes(sample.gamma.size)
     coarse = sample.subset(idx)
     try:
         qc, d1c, d2c, d3c, _, _, _, _ = _solve_sequential(robot, tm, coarse, opts, unit)
     except KinematicsError:
         return None
-    nearest = np.minimum(np.rint(np.arange(n) / CONTINUATION_STRIDE).astype(int), idx.size - 1)
-    nearest[idx[-1]] = idx.size - 1
     h = (sample.gamma - coarse.gamma[nearest])[:, None]
     pred = qc[nearest] + h * (d1c[nearest] + h / 2 * (d2c[nearest] + h / 3 * d3c[nearest]))
     R_target = sample.rotation if robot.is_pose_task else None

@@ -34,7 +34,7 @@ import numpy as np
 import pinocchio as pin
 
 from planner.errors import KinematicsError
-from planner.kinematics import LWA, TaskMap, motion_matrix
+from planner.kinematics import LWA, TaskMap, continuation_nodes, motion_matrix
 from planner.limits import Limit, Motion, all_limits
 from planner.paths import PathSample
 from planner.result import LimitResult, Plan
@@ -47,8 +47,6 @@ IK_ACCEPT = 1e-10
 LOCATE_WITHIN = 1e-3
 #: Tolerance of the located peak's time, relative to t_f.
 LOCATE_XATOL = 1e-7
-#: Newton's continuation visits every this many instants; the others start from the nearest.
-CONTINUATION_STRIDE = 8
 
 
 @dataclass
@@ -200,16 +198,18 @@ class DirectModel:
         K, nq = t.size, self.nq
         g, gd, gdd, gddd = self.plan.timing_at(t)
         sample = self.plan.path.sample(g)
-        q, d1, d2, d3, tool_p, tool_R = self._joint_path(t, g, sample, start, anchors)
+        q, d1, d2, d3 = self._joint_path(t, g, sample, start, anchors)
         gd_, gdd_, gddd_ = gd[:, None], gdd[:, None], gddd[:, None]
         qd = d1 * gd_
         qdd = d2 * gd_**2 + d1 * gdd_
         qddd = d3 * gd_**3 + 3 * d2 * gd_ * gdd_ + d1 * gddd_
-        torque, torque_rate, contact, contact_rate, placed_p, placed_R = self._dynamics(
+        torque, torque_rate, contact, contact_rate, tool_p, tool_R = self._dynamics(
             q, qd, qdd, qddd)
-        if not self.given:
-            # The tool where Pinocchio puts it at the solved q (the solve used planner.chain).
-            tool_p, tool_R = placed_p, placed_R if tool_R is not None else None
+        if self.given is not None:
+            # The path's own sample is the forward kinematics of q(γ): the tool is there.
+            tool_p, tool_R = sample.p, None
+        elif not self.robot.is_pose_task:
+            tool_R = None
         out = {"q": q, "qd": qd, "qdd": qdd, "qddd": qddd, "d1": d1, "d2": d2, "d3": d3}
         # Drive torque: rigid body, then friction, then contact.
         for j, spec in enumerate(robot.joints):
@@ -259,37 +259,36 @@ class DirectModel:
             anchors: See :meth:`evaluate`.
 
         Returns:
-            q, q', q'', q''' (K, nq); where q puts the tool: its position (K, 3), m, and its
-            rotation (K, 3, 3), or None for a position task.
+            q, q', q'', q''' (K, nq).
 
         Raises:
             KinematicsError: If Newton does not reach the path at an instant.
         """
         if self.given is not None:
-            return self._given_joint_path(g, sample)
-        pose = self.robot.is_pose_task
+            return self.given.joints(g)
         if anchors is None:
             anchors = self._continuation(t, g, sample, start)
-        seeds = _predictions(anchors, g)
-        target_R = sample.rotation if pose else None
-        q, err, Jx, tool_p, tool_R = self.tm.newton_batch(seeds, sample.p, target_R, self.opts)
-        for k in np.flatnonzero(err > IK_ACCEPT)[:1]:
+        target_R = sample.rotation if self.robot.is_pose_task else None
+        q, err, Jx, _, _ = self.tm.newton_batch(_predictions(anchors, g), sample.p, target_R,
+                                                self.opts)
+        missed = np.flatnonzero(err > IK_ACCEPT)
+        if missed.size:
+            k = missed[0]
             raise _missed(err[k], t[k], g[k])
         d1, d2, d3, _, _ = self.tm.derivatives_batch(
             q, Jx, sample.motion(1), sample.motion(2), sample.motion(3))
-        return q, d1, d2, d3, tool_p, tool_R if pose else None
+        return q, d1, d2, d3
 
     def _continuation(self, t: np.ndarray, g: np.ndarray, sample: PathSample,
                       start: Anchor | None) -> list[Anchor]:
         """Verified points along increasing instants, one per instant, to start Newton from.
 
-        Newton runs by continuation over every CONTINUATION_STRIDE-th instant (and the last):
+        Newton runs by continuation over every few instants (kinematics.continuation_nodes):
         each starts from a fourth-order Taylor prediction of the previous one's solution,
         with q'''' from a difference of q'''. Every instant then gets its nearest such point.
         """
         robot, tm, opts = self.robot, self.tm, self.opts
-        K = g.size
-        idx = np.unique(np.r_[np.arange(0, K, CONTINUATION_STRIDE), K - 1])
+        idx, nearest = continuation_nodes(g.size)
         pose = robot.is_pose_task
         r1, r2, r3 = (sample.motion(i) for i in (1, 2, 3))
         zero = np.zeros(self.nq)
@@ -307,19 +306,7 @@ class DirectModel:
             a4 = zero if last is None or gk == last.gamma else (a3 - last.d3) / (gk - last.gamma)
             last = Anchor(float(gk), qk, a1, a2, a3, a4)
             points.append(last)
-        nearest = np.minimum(np.rint(np.arange(K) / CONTINUATION_STRIDE).astype(int),
-                             idx.size - 1)
-        nearest[idx[-1]] = idx.size - 1  # the last instant is a point of its own
         return [points[i] for i in nearest]
-
-    def _given_joint_path(self, g: np.ndarray, sample: PathSample) -> tuple[Any, ...]:
-        """q(γ) and its derivatives from the joint-space path itself, and the tool there.
-
-        The tool where q puts it is the path's own sample (its forward kinematics), so it is
-        not computed again.
-        """
-        q, d1, d2, d3 = self.given.joints(g)
-        return q, d1, d2, d3, sample.p, None
 
     def _dynamics(
         self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, qddd: np.ndarray
