@@ -2,7 +2,8 @@
 
 The drive, friction and contact models are written once against these functions, so that the
 optimiser (CasADi) and the verification (numpy) compute exactly the same model. Also: calling a
-CasADi function on numpy arrays directly (:func:`call_numeric`).
+CasADi function on numpy arrays directly (:func:`call_numeric`), in batches of a few padded
+sizes (:func:`padded_size`).
 """
 
 from __future__ import annotations
@@ -52,3 +53,26 @@ def call_numeric(fn: ca.Function, args: list[np.ndarray]) -> list[np.ndarray]:
         buf.set_res(j, memoryview(o))
     run()
     return out
+
+
+#: Batch sizes are rounded up to one of at most this many per octave (:func:`padded_size`).
+SIZES_PER_OCTAVE = 8
+
+
+def padded_size(K: int) -> int:
+    """The smallest of a few allowed batch sizes >= K (at most 1/SIZES_PER_OCTAVE more).
+
+    A mapped CasADi function is built per size; evaluating a batch at a padded size (its last
+    point repeated) lets batches of nearby sizes share one.
+    """
+    if K <= SIZES_PER_OCTAVE:
+        return K
+    step = 2 ** (int(np.log2(K)) - int(np.log2(SIZES_PER_OCTAVE)))
+    return -(-K // step) * step
+
+
+def padded(a: np.ndarray, size: int) -> np.ndarray:
+    """``a`` (K, ...) with its last row repeated up to ``size`` rows."""
+    a = np.asarray(a, dtype=float)
+    return a if a.shape[0] >= size else np.concatenate([a, np.repeat(a[-1:], size - a.shape[0],
+                                                                     axis=0)])

@@ -26,12 +26,10 @@ import numpy as np
 import pinocchio as pin
 
 from planner import codegen
-from planner.backend import call_numeric
+from planner.backend import call_numeric, padded, padded_size
 
 log = logging.getLogger(__name__)
 
-#: Batches are padded to one of at most this many sizes per octave (fewer distinct maps).
-SIZES_PER_OCTAVE = 8
 #: Mapped functions kept per chain.
 MAPS_KEPT = 16
 _AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
@@ -134,7 +132,7 @@ class Chain:
             Its outputs, each (K, rows, cols) (a vector output as (K, rows, 1)).
         """
         K = args[0].shape[0]
-        size = _padded(K)
+        size = padded_size(K)
         name = fn.name()
         job = self.compilations.get(name)
         if job is not None and job.ready():
@@ -148,21 +146,12 @@ class Chain:
             if len(self.maps) >= MAPS_KEPT:
                 self.maps.pop(next(iter(self.maps)))
             self.maps[key] = fn.map(size)
-        cols = [np.concatenate([a, np.repeat(a[-1:], size - K, axis=0)]) if size > K else a
-                for a in args]
+        cols = [padded(a, size) for a in args]
         # Column-major (nq, size) inputs are the rows (size, nq) in C order.
         out = call_numeric(self.maps[key], [np.ascontiguousarray(c).ravel() for c in cols])
         shapes = [fn.size_out(i) for i in range(fn.n_out())]
         return [o.reshape(size, c, r)[:K].transpose(0, 2, 1) for o, (r, c) in zip(out, shapes,
                                                                                     strict=True)]
-
-
-def _padded(K: int) -> int:
-    """The smallest of the allowed batch sizes >= K."""
-    if K <= SIZES_PER_OCTAVE:
-        return K
-    step = 2 ** (int(np.log2(K)) - int(np.log2(SIZES_PER_OCTAVE)))
-    return -(-K // step) * step
 
 
 def build_chain(model: pin.Model, fid: int) -> Chain | None:

@@ -175,9 +175,10 @@ class PathDynamics:
         if backend.is_symbolic(gamma):
             return self.split(self.interpolant(gamma))
         g = np.atleast_1d(np.asarray(gamma, dtype=float)).ravel()
-        interp = self.mapped("path_tables", lambda: self.interpolant, g.size)
-        [col] = backend.call_numeric(interp, [g])
-        return self.split(col.reshape(self.width, g.size, order="F"))
+        size = backend.padded_size(g.size)  # nearby sizes share a mapped function
+        interp = self.mapped("path_tables", lambda: self.interpolant, size)
+        [col] = backend.call_numeric(interp, [backend.padded(g, size)])
+        return self.split(col.reshape(self.width, size, order="F")[:, : g.size])
 
     def mapped(self, key: Hashable, make: Callable[[], ca.Function], size: int) -> ca.Function:
         """``make()`` mapped over ``size`` points, built once per (key, size) for this path.

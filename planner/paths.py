@@ -28,6 +28,7 @@ import numpy as np
 from scipy.interpolate import make_interp_spline
 from scipy.spatial.transform import Rotation
 
+from planner import backend
 from planner.config import check_keys, number, numbers, vector
 from planner.errors import ConfigError, PathError, did_you_mean
 
@@ -97,6 +98,10 @@ class Curve:
         raise NotImplementedError
 
 
+#: Mapped copies a CasadiCurve keeps (one per padded batch size).
+MAPS_KEPT = 16
+
+
 class CasadiCurve(Curve):
     """A curve given as a CasADi expression, differentiated by automatic differentiation."""
 
@@ -110,14 +115,21 @@ class CasadiCurve(Curve):
         ddp = ca.jacobian(dp, g)
         dddp = ca.jacobian(ddp, g)
         self.function = ca.Function(
-            f"path_{kind}", [g], [p, dp, ddp, dddp], ["gamma"], ["p", "dp", "ddp", "dddp"]
+            f"path_{kind}", [g], [ca.densify(e) for e in (p, dp, ddp, dddp)], ["gamma"],
+            ["p", "dp", "ddp", "dddp"],
         )
+        self._maps: dict[int, ca.Function] = {}
 
     def derivatives(self, gamma: np.ndarray) -> tuple[np.ndarray, ...]:
         """Return p, p', p'', p''' at γ, each (N, 3)."""
-        gamma = np.atleast_1d(np.asarray(gamma, dtype=float))
-        out = self.function.map(gamma.size)(gamma.reshape(1, -1))
-        return tuple(np.array(o).T for o in out)
+        gamma = np.atleast_1d(np.asarray(gamma, dtype=float)).ravel()
+        size = backend.padded_size(gamma.size)  # nearby sizes share a mapped function
+        if size not in self._maps:
+            if len(self._maps) >= MAPS_KEPT:
+                self._maps.pop(next(iter(self._maps)))
+            self._maps[size] = self.function.map(size)
+        out = backend.call_numeric(self._maps[size], [backend.padded(gamma, size)])
+        return tuple(o.reshape(size, 3)[: gamma.size] for o in out)
 
 
 class SplineCurve(Curve):

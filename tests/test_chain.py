@@ -16,7 +16,8 @@ from conftest import ROOT
 
 from planner import chain as chain_module
 from planner import kinematics
-from planner.chain import SIZES_PER_OCTAVE, _padded, build_chain
+from planner.backend import SIZES_PER_OCTAVE, padded_size
+from planner.chain import build_chain
 from planner.kinematics import TaskMap, _log3_batch, solve_joint_path
 from planner.robot import load_robot
 from planner.solve import default_path
@@ -122,9 +123,9 @@ def test_an_unknown_joint_gives_no_chain(joint: pin.JointModel) -> None:
 
 
 def test_batches_are_padded_to_few_sizes() -> None:
-    sizes = {_padded(K) for K in range(1, 5000)}
-    assert all(_padded(K) >= K for K in range(1, 5000))
-    assert all(_padded(K) <= K * (1 + 1 / SIZES_PER_OCTAVE) for K in range(1, 5000))
+    sizes = {padded_size(K) for K in range(1, 5000)}
+    assert all(padded_size(K) >= K for K in range(1, 5000))
+    assert all(padded_size(K) <= K * (1 + 1 / SIZES_PER_OCTAVE) for K in range(1, 5000))
     assert len(sizes) <= SIZES_PER_OCTAVE * (1 + int(np.log2(5000)))
 
 
