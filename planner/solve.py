@@ -96,7 +96,7 @@ class BSplineOptions:
     control_points: int = 12
     max_control_points: int = 120
     degree: int = 5
-    samples_per_span: int = 3
+    samples_per_span: int = 4
     refine_tolerance: float = 5e-4
 
     def check(self) -> None:

@@ -213,7 +213,7 @@ def test_invalid_ipopt_value() -> None:
         ({"bspline": BSplineOptions(max_control_points=10)},
          ["bspline.max_control_points", "= 10", ">= 12", "default 120"]),
         ({"bspline": BSplineOptions(samples_per_span=1)},
-         ["bspline.samples_per_span", "= 1", ">= 2", "default 3"]),
+         ["bspline.samples_per_span", "= 1", ">= 2", "default 4"]),
         ({"check_factor": 1}, ["check_factor", "= 1", ">= 2", "default 10"]),
         ({"feasibility_tolerance": 0.0}, ["feasibility_tolerance", "= 0.0", "(0, 1)", "1e-06"]),
         ({"feasibility_tolerance": -1e-6}, ["feasibility_tolerance", "(0, 1)"]),
