@@ -112,6 +112,14 @@ class Chain:
     compilations: dict[str, codegen.Compilation] = field(default_factory=dict, repr=False)
     compiled: dict[str, ca.Function] = field(default_factory=dict, repr=False)
 
+    def collect(self) -> None:
+        """Take the compiled functions whose compilers have finished (waiting for none)."""
+        for name, job in list(self.compilations.items()):
+            if job.ready():
+                del self.compilations[name]
+                self.maps = {k: v for k, v in self.maps.items() if k[0] != name}
+                self.compiled[name] = job.result()
+
     def start_compiling(self) -> None:
         """Start compiling the functions in the background (planner.codegen), once.
 
@@ -132,14 +140,11 @@ class Chain:
             Its outputs, each (K, rows, cols) (a vector output as (K, rows, 1)).
         """
         K = args[0].shape[0]
+        if K == 0:
+            return [np.empty((0, *fn.size_out(i))) for i in range(fn.n_out())]
         size = padded_size(K)
         name = fn.name()
-        job = self.compilations.get(name)
-        if job is not None and job.ready():
-            fn = job.result()
-            del self.compilations[name]
-            self.maps = {k: v for k, v in self.maps.items() if k[0] != name}
-            self.compiled[name] = fn
+        self.collect()
         fn = self.compiled.get(name, fn)
         key = (name, size)
         if key not in self.maps:
@@ -160,6 +165,9 @@ def build_chain(model: pin.Model, fid: int) -> Chain | None:
     Args:
         model: The Pinocchio model (every joint with nq = nv = 1).
         fid: The frame's index.
+
+    Returns:
+        The chain, its functions interpreted until :meth:`Chain.start_compiling`.
     """
     nq = model.nq
     q = ca.SX.sym("q", nq)
@@ -200,6 +208,8 @@ def _derivatives(x: ca.SX, s: ca.SX, n: int) -> list[ca.SX]:
     return out
 
 
+#: Chains kept (the models they were built from are kept alive with them).
+CHAINS_KEPT = 8
 _CHAINS: dict[tuple[int, int], tuple[pin.Model, Chain | None]] = {}
 
 
@@ -207,7 +217,7 @@ def chain_of(model: pin.Model, fid: int) -> Chain | None:
     """:func:`build_chain`, built once per model and frame (the model is kept alive with it)."""
     key = (id(model), fid)
     if key not in _CHAINS:
-        if len(_CHAINS) >= 8:
+        if len(_CHAINS) >= CHAINS_KEPT:
             _CHAINS.pop(next(iter(_CHAINS)))
         _CHAINS[key] = (model, build_chain(model, fid))
     return _CHAINS[key][1]

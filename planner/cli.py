@@ -355,16 +355,17 @@ def write_outputs(plan: Plan, traj: Trajectory, args: argparse.Namespace, stagin
     Returns:
         The simulation's wall time (s), 0 without.
     """
-    figures = None
+    figures: Any = None
     if not args.no_plots:
         from planner import plots
 
         figures = plots.start_figures(plan, traj, staging, workers=plots.FIGURE_WORKERS)
     try:
-        start = time.monotonic()
+        simulation_s = 0.0
         if simulate:
+            start = time.monotonic()
             attach_simulation(plan, progress)
-        simulation_s = time.monotonic() - start
+            simulation_s = time.monotonic() - start
         export.write_trajectory_csv(traj, plan.robot, plan.path.unit,
                                     staging / export.TRAJECTORY_FILE)
         if args.html:

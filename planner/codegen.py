@@ -109,6 +109,7 @@ class Compilation:
         self._tmp: tempfile.TemporaryDirectory | None = None
         self._out = self.lib
         self._started = time.perf_counter()
+        self._pid = os.getpid()  # a forked child must not wait for (or move) its compile
         if not enabled():
             self._done = fn
             return
@@ -150,12 +151,20 @@ class Compilation:
 
     def ready(self) -> bool:
         """Whether :meth:`result` would return at once (no compiler still running)."""
-        return self._done is not None or self._proc is None or self._proc.poll() is not None
+        if self._done is not None or self._proc is None:
+            return True
+        return os.getpid() != self._pid or self._proc.poll() is not None
 
     def result(self) -> ca.Function:
-        """The compiled copy (waiting for the compiler), or the function itself."""
+        """The compiled copy (waiting for the compiler), or the function itself.
+
+        In a process forked while the compiler ran (the compiler is not its child), the
+        function itself: the parent collects the library.
+        """
         if self._done is not None:
             return self._done
+        if self._proc is not None and os.getpid() != self._pid:
+            return self.fn
         try:
             if self._proc is not None:
                 self._finish()

@@ -1,8 +1,11 @@
 """Inverse kinematics along the path: the joint path q(γ) and its exact γ-derivatives.
 
-q(γ) is found node by node on a dense γ grid by continuation: a Taylor predictor from the
-previous node, then Newton steps with Pinocchio's frame Jacobian (damped least squares) until
-the tool is on the path to well below 1e-9 m. The derivatives follow from the differential
+q(γ) is found on a dense γ grid by continuation: a Taylor predictor from a solved node, then
+Newton steps with the tool frame's Jacobian (damped least squares) until the tool is on the path
+to well below 1e-9 m. The continuation visits every few nodes with Pinocchio; the nodes between
+start from their nearest visited node and are solved all at once on the tool chain's batched
+kinematics (planner.chain), and any node that fails a check sends the whole grid back to the
+node-by-node solve, which names the first failure. The derivatives follow from the differential
 relations of the task map t(q) (world-aligned, linear then angular rows)::
 
     J q'   = r'
@@ -184,7 +187,8 @@ class TaskMap:
 
         Returns:
             The configurations (K, nq), the error norms (K,), the extended Jacobians
-            (K, n, nq) and where the tool is: positions (K, 3) and rotations (K, 3, 3).
+            (K, n, nq) and the full world-aligned frame Jacobians (K, 6, nq), each at the
+            configuration returned if it reached the target.
         """
         q = np.array(q, dtype=float)
         K = q.shape[0]
@@ -193,11 +197,13 @@ class TaskMap:
             return self._newton_each(q, target_p, target_R, opts)
         err = np.full(K, np.inf)
         n = len(self.rows) + (0 if self.null_rows is None else self.null_rows.shape[0])
-        Jx, p, R = np.empty((K, n, self.model.nv)), np.empty((K, 3)), np.empty((K, 3, 3))
+        nv = self.model.nv
+        Jx, J6, p, R = (np.empty(shape) for shape in ((K, n, nv), (K, 6, nv), (K, 3),
+                                                       (K, 3, 3)))
         todo = np.arange(K)
         for _ in range(opts.max_iterations):
             pk, Rk, Jk = chain.evaluate(chain.pose, q[todo])
-            p[todo], R[todo] = pk[:, :, 0], Rk
+            p[todo], R[todo], J6[todo] = pk[:, :, 0], Rk, Jk
             Jx[todo] = self._extend_batch(Jk[:, self.rows])
             e = self._error_batch(q[todo], p[todo], R[todo], target_p[todo],
                                   None if target_R is None else target_R[todo])
@@ -213,23 +219,22 @@ class TaskMap:
             step = np.max(np.abs(dq), axis=1)
             dq *= np.where(step > 0.2, 0.2 / np.maximum(step, 1e-300), 1.0)[:, None]
             q[todo] += dq
-        return q, err, Jx, p, R
+        return q, err, Jx, J6
 
     def _newton_each(
         self, q: np.ndarray, target_p: np.ndarray, target_R: np.ndarray | None,
         opts: IKOptions,
     ) -> tuple[np.ndarray, ...]:
         """:meth:`newton_batch` point by point (Pinocchio)."""
-        K = q.shape[0]
-        err, p, R = np.empty(K), np.empty((K, 3)), np.empty((K, 3, 3))
-        Jx = []
+        K, nv = q.shape[0], self.model.nv
+        err, Jx, J6 = np.empty(K), [], np.empty((K, 6, nv))
         for k in range(K):
             q[k], err[k], J = self.newton(q[k], target_p[k],
                                           None if target_R is None else target_R[k], opts)
             Jx.append(J)
-            M = self.data.oMf[self.fid]  # the last Jacobian's placements: at q[k] if reached
-            p[k], R[k] = M.translation, M.rotation
-        return q, err, np.array(Jx), p, R
+            # The last Jacobian's, at q[k] if reached (newton computed it last).
+            J6[k] = motion_matrix(pin.getFrameJacobian(self.model, self.data, self.fid, LWA), nv)
+        return q, err, np.array(Jx), J6
 
     def _extend_batch(self, J: np.ndarray) -> np.ndarray:
         """:meth:`extended` of K task Jacobians (K, rows, nq)."""
@@ -252,12 +257,24 @@ class TaskMap:
         return e
 
     def derivatives_batch(
-        self, q: np.ndarray, Jx: np.ndarray, r1: np.ndarray, r2: np.ndarray, r3: np.ndarray
+        self, q: np.ndarray, Jx: np.ndarray, r1: np.ndarray, r2: np.ndarray, r3: np.ndarray,
+        J: np.ndarray | None = None,
     ) -> tuple[np.ndarray, ...]:
-        """:meth:`derivatives` at K points at once (arguments and results with a leading K).
+        """:meth:`derivatives` at K points at once.
 
-        With the robot's batched chain, three calls for all points; without one, point by
+        With the robot's batched chain, a few calls for all points; without one, point by
         point.
+
+        Args:
+            q: Configurations on the path (K, nq).
+            Jx: The extended task Jacobians there (K, n, nq).
+            r1: Task first derivatives (K, 6), [p'; ω] world-aligned.
+            r2: Second derivatives (K, 6).
+            r3: Third derivatives (K, 6).
+            J: The full world-aligned frame Jacobians (K, 6, nq) if known (:meth:`newton_batch`).
+
+        Returns:
+            q', q'', q''' (K, nq), and the tool's world linear p' and p'' (K, 3).
         """
         chain = chain_of(self.model, self.fid)
         if chain is None:
@@ -278,7 +295,8 @@ class TaskMap:
         (drift3,) = chain.evaluate(chain.jerk, q, dq, ddq)
         dddq = solve(r3 - drift3[:, :, 0])
         # The tool's linear p' = J q' and p'' = J q'' + drift (all of J's linear rows).
-        _, _, J = chain.evaluate(chain.pose, q)
+        if J is None:
+            _, _, J = chain.evaluate(chain.pose, q)
         J_lin = J[:, :3]
         v_lin = np.einsum("kij,kj->ki", J_lin, dq)
         acc_lin = np.einsum("kij,kj->ki", J_lin, ddq) + drift2[:, :3, 0]
@@ -475,8 +493,8 @@ def exact_configurations(
     """
     tm = TaskMap.for_joint_path(robot, joint_path)
     R_target = sample.rotation if robot.is_pose_task else None
-    out, err, _, _, _ = tm.newton_batch(np.asarray(q_guess, dtype=float), sample.p, R_target,
-                                        joint_path.options)
+    out, err, _, _ = tm.newton_batch(np.asarray(q_guess, dtype=float), sample.p, R_target,
+                                     joint_path.options)
     missed = np.flatnonzero(err > 1e-10)
     if missed.size:
         k = missed[0]
@@ -600,6 +618,13 @@ def _solve_sequential(robot: Robot, tm: TaskMap, sample: PathSample, opts: IKOpt
 
     Each Newton solve starts from the previous node's Taylor prediction.
 
+    Args:
+        robot: The robot.
+        tm: Its task map (from the initial configuration).
+        sample: The path at the nodes (γ increasing).
+        opts: The IK options.
+        unit: The path's unit of γ, for messages.
+
     Returns:
         q, q', q'', q''' (N, nq), the tool's p' and p'' (N, 3), the smallest singular values
         (N,) and the largest task error.
@@ -630,18 +655,20 @@ def _solve_sequential(robot: Robot, tm: TaskMap, sample: PathSample, opts: IKOpt
     return q, dq, ddq, dddq, tool_dp, tool_ddp, sig, residual
 
 
-def continuation_nodes(n: int) -> tuple[np.ndarray, np.ndarray]:
+def continuation_nodes(n: int, stride: int = CONTINUATION_STRIDE
+                       ) -> tuple[np.ndarray, np.ndarray]:
     """The nodes a batched solve visits by continuation, and each node's nearest of them.
 
     Args:
         n: Number of nodes (or instants), in order along the path.
+        stride: Visit every this many nodes (1: all of them).
 
     Returns:
-        The visited nodes (every CONTINUATION_STRIDE-th, and the last), and for every node the
-        index into them of the nearest (n,).
+        The visited nodes (every stride-th, and the last), and for every node the index into
+        them of the nearest (n,).
     """
-    idx = np.unique(np.r_[np.arange(0, n, CONTINUATION_STRIDE), n - 1])
-    nearest = np.minimum(np.rint(np.arange(n) / CONTINUATION_STRIDE).astype(int), idx.size - 1)
+    idx = np.unique(np.r_[np.arange(0, n, stride), n - 1])
+    nearest = np.minimum(np.rint(np.arange(n) / stride).astype(int), idx.size - 1)
     nearest[idx[-1]] = idx.size - 1  # the last node is visited itself
     return idx, nearest
 
@@ -667,7 +694,7 @@ def _solve_batched(robot: Robot, tm: TaskMap, sample: PathSample, opts: IKOption
     h = (sample.gamma - coarse.gamma[nearest])[:, None]
     pred = qc[nearest] + h * (d1c[nearest] + h / 2 * (d2c[nearest] + h / 3 * d3c[nearest]))
     R_target = sample.rotation if robot.is_pose_task else None
-    q, err, Jx, _, _ = tm.newton_batch(pred, sample.p, R_target, opts)
+    q, err, Jx, J = tm.newton_batch(pred, sample.p, R_target, opts)
     sig = np.linalg.svd(Jx, compute_uv=False)[:, -1]
     index = [j.index for j in robot.joints]
     lower = np.array([j.lower for j in robot.joints]) - 1e-12
@@ -675,9 +702,11 @@ def _solve_batched(robot: Robot, tm: TaskMap, sample: PathSample, opts: IKOption
     if (np.any(err > 1e-10) or np.any(np.abs(q - pred).max(axis=1)[1:] > opts.branch_jump)
             or np.any(sig < opts.singular_value_min)
             or np.any((q[:, index] < lower) | (q[:, index] > upper))):
+        log.debug("joint path: a node between the continuation's fails a check; solving "
+                  "node by node")
         return None
     r1, r2, r3 = sample.motion(1), sample.motion(2), sample.motion(3)
-    dq, ddq, dddq, tool_dp, tool_ddp = tm.derivatives_batch(q, Jx, r1, r2, r3)
+    dq, ddq, dddq, tool_dp, tool_ddp = tm.derivatives_batch(q, Jx, r1, r2, r3, J)
     return q, dq, ddq, dddq, tool_dp, tool_ddp, sig, float(err.max())
 
 

@@ -407,8 +407,13 @@ class FigureJob:
             _JOB = self.job
             self.pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"),
                                             initializer=_worker_signals)
-            # The drive and joint figures have the most panels: they go first.
-            self.futures = {i: self.pool.submit(_render_one, i) for i in (4, 2, 1, 3, 0)}
+            try:
+                # The drive and joint figures have the most panels: they go first.
+                self.futures = {i: self.pool.submit(_render_one, i) for i in (4, 2, 1, 3, 0)}
+            except (BrokenProcessPool, OSError) as exc:
+                log.warning("figures: worker processes failed to start (%s); rendering them "
+                            "here", exc)
+                self.close()
 
     def result(self) -> list[Path]:
         """The PNG files, in FIGURES order (rendered here if there are no workers)."""
@@ -431,12 +436,19 @@ class FigureJob:
             self.pool = None
             _JOB = None
 
+    def __enter__(self) -> FigureJob:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
 
 def start_figures(plan: Plan, traj: Trajectory, out_dir: Path, workers: int = 1) -> FigureJob:
     """Start rendering every figure of a plan into a folder; see :func:`write_figures`.
 
     With ``workers`` > 1 (and ``fork``), forked processes render them while the caller goes
-    on with other work; call ``result()`` for the files, or ``close()`` to give up.
+    on with other work; call ``result()`` for the files, or ``close()`` to give up (or use
+    the job as a context manager, which closes it).
     """
     return FigureJob(plan, traj, out_dir, workers)
 

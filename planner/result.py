@@ -247,9 +247,9 @@ class Plan:
 
         Args:
             t: Times (s).
-            kinematics: Do the per-instant Newton and forward kinematics (about 0.1 ms an
-                instant); without, q is the tables' interpolation and the tool arrays are NaN,
-                for callers that need only the drive signals.
+            kinematics: Do the per-instant Newton and forward kinematics; without, q is the
+                tables' interpolation and the tool arrays are NaN, for callers that need only
+                the drive signals.
         """
         t = np.asarray(t, dtype=float)
         g, gd, gdd, gddd = self.timing_at(t)

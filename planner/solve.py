@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from planner import joint_paths
+from planner.chain import chain_of
 from planner.dynamics import PathDynamics, build_path_dynamics
 from planner.errors import ConfigError, InfeasibleError, PlannerError, SolverError
 from planner.joint_paths import JointSpacePath
@@ -993,6 +994,9 @@ def plan(
             result.bound_error = bound_error
     if opts.simulate:
         attach_simulation(result, progress)
+    chain = chain_of(robot.model, robot.tool_frame_id)
+    if chain is not None:
+        chain.collect()  # a compiler done by now: its library goes into the cache
     return result
 
 

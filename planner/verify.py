@@ -34,7 +34,13 @@ import numpy as np
 import pinocchio as pin
 
 from planner.errors import KinematicsError
-from planner.kinematics import LWA, TaskMap, continuation_nodes, motion_matrix
+from planner.kinematics import (
+    CONTINUATION_STRIDE,
+    LWA,
+    TaskMap,
+    continuation_nodes,
+    motion_matrix,
+)
 from planner.limits import Limit, Motion, all_limits
 from planner.paths import PathSample
 from planner.result import LimitResult, Plan
@@ -146,7 +152,8 @@ class Anchor:
 class DirectModel:
     """The direct, table-free computation of a plan's quantities at any instants.
 
-    One Pinocchio Data serves the inverse kinematics, the dynamics and the contact terms.
+    One Pinocchio Data serves the continuation's Newton solves, the dynamics, the tool's
+    placement and the contact terms; the other instants' Newton solves run on planner.chain.
 
     Args:
         plan: The plan.
@@ -164,7 +171,7 @@ class DirectModel:
         self.opts = plan.dynamics.joint_path.options
         self.fid = robot.tool_frame_id
         self.nq = robot.nq
-        # ∂τ/∂q̈ = M comes with its upper triangle filled: mirror it.
+        # ∂τ/∂q̈ = M may come with only its upper triangle filled: mirror it.
         self._lower = np.tril(np.ones((self.nq, self.nq), dtype=bool), -1)
 
     def evaluate(
@@ -172,8 +179,9 @@ class DirectModel:
     ) -> dict[str, np.ndarray]:
         """Every joint and drive quantity at times t.
 
-        Newton runs by continuation along t: each instant starts from a fourth-order Taylor
-        prediction of the previous instant's solution (q'''' from a difference of q''').
+        Newton runs by continuation along t over every few instants, each from a fourth-order
+        Taylor prediction of the previous one's solution (q'''' from a difference of q'''); the
+        instants between start from the nearest one's prediction and are solved at once.
 
         Args:
             t: Times (s), (K,); increasing unless ``anchors`` is given.
@@ -205,11 +213,8 @@ class DirectModel:
         qddd = d3 * gd_**3 + 3 * d2 * gd_ * gdd_ + d1 * gddd_
         torque, torque_rate, contact, contact_rate, tool_p, tool_R = self._dynamics(
             q, qd, qdd, qddd)
-        if self.given is not None:
-            # The path's own sample is the forward kinematics of q(γ): the tool is there.
-            tool_p, tool_R = sample.p, None
-        elif not self.robot.is_pose_task:
-            tool_R = None
+        if self.given is not None or not self.robot.is_pose_task:
+            tool_R = None  # no orientation to check (a joint-space path's is its own)
         out = {"q": q, "qd": qd, "qdd": qdd, "qddd": qddd, "d1": d1, "d2": d2, "d3": d3}
         # Drive torque: rigid body, then friction, then contact.
         for j, spec in enumerate(robot.joints):
@@ -266,29 +271,34 @@ class DirectModel:
         """
         if self.given is not None:
             return self.given.joints(g)
-        if anchors is None:
-            anchors = self._continuation(t, g, sample, start)
         target_R = sample.rotation if self.robot.is_pose_task else None
-        q, err, Jx, _, _ = self.tm.newton_batch(_predictions(anchors, g), sample.p, target_R,
-                                                self.opts)
-        missed = np.flatnonzero(err > IK_ACCEPT)
-        if missed.size:
+        # Given anchors are used as they are; a continuation whose instants between the visited
+        # ones miss the path is run again visiting every instant.
+        for stride in [None] if anchors is not None else [CONTINUATION_STRIDE, 1]:
+            if stride is not None:
+                anchors = self._continuation(t, g, sample, start, stride)
+            q, err, Jx, J = self.tm.newton_batch(_predictions(anchors, g), sample.p, target_R,
+                                                 self.opts)
+            missed = np.flatnonzero(err > IK_ACCEPT)
+            if not missed.size:
+                break
+        else:
             k = missed[0]
             raise _missed(err[k], t[k], g[k])
         d1, d2, d3, _, _ = self.tm.derivatives_batch(
-            q, Jx, sample.motion(1), sample.motion(2), sample.motion(3))
+            q, Jx, sample.motion(1), sample.motion(2), sample.motion(3), J)
         return q, d1, d2, d3
 
     def _continuation(self, t: np.ndarray, g: np.ndarray, sample: PathSample,
-                      start: Anchor | None) -> list[Anchor]:
+                      start: Anchor | None, stride: int) -> list[Anchor]:
         """Verified points along increasing instants, one per instant, to start Newton from.
 
-        Newton runs by continuation over every few instants (kinematics.continuation_nodes):
+        Newton runs by continuation over every stride-th instant (kinematics.continuation_nodes):
         each starts from a fourth-order Taylor prediction of the previous one's solution,
         with q'''' from a difference of q'''. Every instant then gets its nearest such point.
         """
         robot, tm, opts = self.robot, self.tm, self.opts
-        idx, nearest = continuation_nodes(g.size)
+        idx, nearest = continuation_nodes(g.size, stride)
         pose = robot.is_pose_task
         r1, r2, r3 = (sample.motion(i) for i in (1, 2, 3))
         zero = np.zeros(self.nq)

@@ -182,7 +182,7 @@ def test_batched_newton_equals_pinocchios_newton() -> None:
     tm = TaskMap.for_joint_path(robot, jp)
     start = jp.q + np.random.default_rng(6).normal(size=jp.q.shape) * 0.01
     opts = kinematics.IKOptions()
-    qb, errb, Jb, _, _ = tm.newton_batch(start, jp.sample.p, jp.sample.rotation, opts)
+    qb, errb, Jb, _ = tm.newton_batch(start, jp.sample.p, jp.sample.rotation, opts)
     assert errb.max() < opts.tolerance
     np.testing.assert_allclose(qb, jp.q, rtol=0, atol=1e-10)
     for k in range(0, jp.q.shape[0], 10):
@@ -209,3 +209,10 @@ def test_batched_tool_motions_equal_pinocchios(name: str) -> None:
         for got, want in zip(batched, ref, strict=True):
             np.testing.assert_allclose(got[k], want, rtol=0,
                                        atol=1e-12 * max(1.0, np.abs(want).max()))
+
+
+def test_an_empty_batch_gives_empty_outputs() -> None:
+    model, fid = unaligned_model()
+    chain = build_chain(model, fid)
+    p, R, J = chain.evaluate(chain.pose, np.zeros((0, model.nq)))
+    assert p.shape == (0, 3, 1) and R.shape == (0, 3, 3) and J.shape == (0, 6, model.nv)

@@ -143,3 +143,23 @@ def test_plans_are_the_same_with_and_without_a_compiler(
     assert fast.t_f == pytest.approx(slow.t_f, rel=1e-9)
     assert [h["control_points"] for h in fast.history] == \
         [h["control_points"] for h in slow.history]
+
+
+@needs_compiler
+def test_a_forked_child_leaves_the_compile_to_its_parent(
+    cache: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A figure worker forked while a compiler runs sees another pid: it must neither wait for
+    # the compiler (not its child) nor move the library, and evaluates interpreted.
+    x = ca.SX.sym("x", 3)
+    fn = ca.Function("forked_probe", [x], [ca.sin(x) * ca.sumsqr(x)], ["x"], ["y"])
+    job = codegen.Compilation(fn)
+    parent = codegen.os.getpid()
+    monkeypatch.setattr(codegen.os, "getpid", lambda: parent + 1)
+    assert job.ready()
+    assert job.result() is fn
+    monkeypatch.setattr(codegen.os, "getpid", lambda: parent)
+    compiled = job.result()  # the parent still collects the library
+    assert compiled is not fn and job.lib.exists()
+    np.testing.assert_allclose(np.array(compiled([0.1, 0.2, 0.3])),
+                               np.array(fn([0.1, 0.2, 0.3])), rtol=0, atol=1e-15)
