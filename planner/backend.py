@@ -8,6 +8,7 @@ sizes (:func:`padded_size`).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Hashable
 from typing import Any
 
 import casadi as ca
@@ -76,3 +77,27 @@ def padded(a: np.ndarray, size: int) -> np.ndarray:
     a = np.asarray(a, dtype=float)
     return a if a.shape[0] >= size else np.concatenate([a, np.repeat(a[-1:], size - a.shape[0],
                                                                      axis=0)])
+
+
+class MapCache:
+    """Functions mapped over batch sizes, built once per (key, size); the last ``kept`` stay.
+
+    Args:
+        kept: How many mapped functions to keep (the oldest goes first).
+    """
+
+    def __init__(self, kept: int) -> None:
+        self.kept = kept
+        self.maps: dict[tuple[Hashable, int], ca.Function] = {}
+
+    def get(self, key: Hashable, make: Callable[[], ca.Function], size: int) -> ca.Function:
+        """``make()`` mapped over ``size`` points (built on the first request)."""
+        if (key, size) not in self.maps:
+            if len(self.maps) >= self.kept:
+                self.maps.pop(next(iter(self.maps)))
+            self.maps[key, size] = make().map(size)
+        return self.maps[key, size]
+
+    def drop(self, key: Hashable) -> None:
+        """Forget every size of ``key`` (its function changed)."""
+        self.maps = {k: v for k, v in self.maps.items() if k[0] != key}

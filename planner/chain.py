@@ -26,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from planner import codegen
-from planner.backend import call_numeric, padded, padded_size
+from planner.backend import MapCache, call_numeric, padded, padded_size
 
 log = logging.getLogger(__name__)
 
@@ -108,7 +108,7 @@ class Chain:
     pose: ca.Function
     accel: ca.Function
     jerk: ca.Function
-    maps: dict[tuple[str, int], ca.Function] = field(default_factory=dict, repr=False)
+    maps: MapCache = field(default_factory=lambda: MapCache(MAPS_KEPT), repr=False)
     compilations: dict[str, codegen.Compilation] = field(default_factory=dict, repr=False)
     compiled: dict[str, ca.Function] = field(default_factory=dict, repr=False)
 
@@ -117,7 +117,7 @@ class Chain:
         for name, job in list(self.compilations.items()):
             if job.ready():
                 del self.compilations[name]
-                self.maps = {k: v for k, v in self.maps.items() if k[0] != name}
+                self.maps.drop(name)
                 self.compiled[name] = job.result()
 
     def start_compiling(self) -> None:
@@ -146,14 +146,10 @@ class Chain:
         name = fn.name()
         self.collect()
         fn = self.compiled.get(name, fn)
-        key = (name, size)
-        if key not in self.maps:
-            if len(self.maps) >= MAPS_KEPT:
-                self.maps.pop(next(iter(self.maps)))
-            self.maps[key] = fn.map(size)
         cols = [padded(a, size) for a in args]
         # Column-major (nq, size) inputs are the rows (size, nq) in C order.
-        out = call_numeric(self.maps[key], [np.ascontiguousarray(c).ravel() for c in cols])
+        mapped = self.maps.get(name, lambda: fn, size)
+        out = call_numeric(mapped, [np.ascontiguousarray(c).ravel() for c in cols])
         shapes = [fn.size_out(i) for i in range(fn.n_out())]
         return [o.reshape(size, c, r)[:K].transpose(0, 2, 1) for o, (r, c) in zip(out, shapes,
                                                                                     strict=True)]

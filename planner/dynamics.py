@@ -186,12 +186,9 @@ class PathDynamics:
         The last MAPS_KEPT are kept in ``cache`` (a refinement evaluates a few sizes, each
         many times).
         """
-        maps = self.cache.setdefault("maps", {})
-        if (key, size) not in maps:
-            if len(maps) >= MAPS_KEPT:
-                maps.pop(next(iter(maps)))
-            maps[key, size] = make().map(size)
-        return maps[key, size]
+        if "maps" not in self.cache:
+            self.cache["maps"] = backend.MapCache(MAPS_KEPT)
+        return self.cache["maps"].get(key, make, size)
 
     def nodes(self) -> dict[str, np.ndarray]:
         """The exact table values at the nodes (no interpolation)."""

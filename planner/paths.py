@@ -118,17 +118,14 @@ class CasadiCurve(Curve):
             f"path_{kind}", [g], [ca.densify(e) for e in (p, dp, ddp, dddp)], ["gamma"],
             ["p", "dp", "ddp", "dddp"],
         )
-        self._maps: dict[int, ca.Function] = {}
+        self._maps = backend.MapCache(MAPS_KEPT)
 
     def derivatives(self, gamma: np.ndarray) -> tuple[np.ndarray, ...]:
         """Return p, p', p'', p''' at γ, each (N, 3)."""
         gamma = np.atleast_1d(np.asarray(gamma, dtype=float)).ravel()
         size = backend.padded_size(gamma.size)  # nearby sizes share a mapped function
-        if size not in self._maps:
-            if len(self._maps) >= MAPS_KEPT:
-                self._maps.pop(next(iter(self._maps)))
-            self._maps[size] = self.function.map(size)
-        out = backend.call_numeric(self._maps[size], [backend.padded(gamma, size)])
+        mapped = self._maps.get("curve", lambda: self.function, size)
+        out = backend.call_numeric(mapped, [backend.padded(gamma, size)])
         return tuple(o.reshape(size, 3)[: gamma.size] for o in out)
 
 
