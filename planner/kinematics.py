@@ -39,6 +39,10 @@ LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 WORLD = pin.ReferenceFrame.WORLD
 #: The batched solves' continuation visits every this many nodes (the others start from them).
 CONTINUATION_STRIDE = 8
+#: A node is on the path when Newton's task error is at most this (m, or rad).
+REACHED = 1e-10
+#: Round-off allowed beyond a joint's position range (rad or m).
+RANGE_SLACK = 1e-12
 
 
 @dataclass
@@ -495,7 +499,7 @@ def exact_configurations(
     R_target = sample.rotation if robot.is_pose_task else None
     out, err, _, _ = tm.newton_batch(np.asarray(q_guess, dtype=float), sample.p, R_target,
                                      joint_path.options)
-    missed = np.flatnonzero(err > 1e-10)
+    missed = np.flatnonzero(err > REACHED)
     if missed.size:
         k = missed[0]
         raise KinematicsError(
@@ -520,7 +524,7 @@ def _reachable_without_null_rows(
     free.null_rows = None
     longer = dataclasses.replace(opts, max_iterations=3 * opts.max_iterations)
     _, err, _ = free.newton(q, target_p, target_R, longer)
-    return err <= 1e-10
+    return err <= REACHED
 
 
 def _where(gamma: float, p: np.ndarray, unit: str) -> str:
@@ -569,7 +573,7 @@ def _check_node(
         KinematicsError: Naming the point, γ and what failed.
     """
     where = _where(gamma, point, unit)
-    if err > 1e-10:
+    if err > REACHED:
         if tm.null_rows is not None and _reachable_without_null_rows(
                 robot, pred, point, R_target, opts):
             raise KinematicsError(
@@ -602,7 +606,7 @@ def _check_node(
             where={"gamma": float(gamma)},
         )
     for j in robot.joints:
-        if not j.lower - 1e-12 <= qk[j.index] <= j.upper + 1e-12:
+        if not j.lower - RANGE_SLACK <= qk[j.index] <= j.upper + RANGE_SLACK:
             raise KinematicsError(
                 f"path leaves joint '{j.name}' range {where}: q = {qk[j.index]:.6g} {j.unit}, "
                 f"range [{j.lower:.6g}, {j.upper:.6g}] {j.unit}; move the path or pick another "
@@ -642,7 +646,7 @@ def _solve_sequential(robot: Robot, tm: TaskMap, sample: PathSample, opts: IKOpt
         R_target = sample.rotation[k] if robot.is_pose_task else None
         if k > 0:
             h = gamma[k] - gamma[k - 1]
-            qk = q[k - 1] + dq[k - 1] * h + ddq[k - 1] * h**2 / 2 + dddq[k - 1] * h**3 / 6
+            qk = taylor(q[k - 1], dq[k - 1], ddq[k - 1], dddq[k - 1], h)
         pred = qk.copy()
         qk, err, Jx = tm.newton(qk, sample.p[k], R_target, opts)
         sig[k] = _check_node(robot, tm, opts, k, gamma[k], sample.p[k], R_target, pred, qk, err,
@@ -653,6 +657,25 @@ def _solve_sequential(robot: Robot, tm: TaskMap, sample: PathSample, opts: IKOpt
             qk, Jx, r1[k], r2[k], r3[k]
         )
     return q, dq, ddq, dddq, tool_dp, tool_ddp, sig, residual
+
+
+def taylor(q: Any, d1: Any, d2: Any, d3: Any, h: Any, d4: Any = None) -> Any:
+    """The Taylor prediction q + h q' + h²/2 q'' + h³/6 q''' (+ h⁴/24 q'''' with d4).
+
+    Args:
+        q: Joint positions at the known point (rad or m), (nq,) or (K, nq).
+        d1: q' there (per unit γ), and so on: d2 = q'', d3 = q''', d4 = q'''' or None.
+        d2: See d1.
+        d3: See d1.
+        h: The step in γ, a scalar or (K, 1).
+        d4: See d1.
+
+    Returns:
+        The predicted q, shaped as q.
+    """
+    if d4 is not None:
+        d3 = d3 + h / 4 * d4
+    return q + h * (d1 + h / 2 * (d2 + h / 3 * d3))
 
 
 def continuation_nodes(n: int, stride: int = CONTINUATION_STRIDE
@@ -692,14 +715,14 @@ def _solve_batched(robot: Robot, tm: TaskMap, sample: PathSample, opts: IKOption
     except KinematicsError:
         return None
     h = (sample.gamma - coarse.gamma[nearest])[:, None]
-    pred = qc[nearest] + h * (d1c[nearest] + h / 2 * (d2c[nearest] + h / 3 * d3c[nearest]))
+    pred = taylor(qc[nearest], d1c[nearest], d2c[nearest], d3c[nearest], h)
     R_target = sample.rotation if robot.is_pose_task else None
     q, err, Jx, J = tm.newton_batch(pred, sample.p, R_target, opts)
     sig = np.linalg.svd(Jx, compute_uv=False)[:, -1]
     index = [j.index for j in robot.joints]
-    lower = np.array([j.lower for j in robot.joints]) - 1e-12
-    upper = np.array([j.upper for j in robot.joints]) + 1e-12
-    if (np.any(err > 1e-10) or np.any(np.abs(q - pred).max(axis=1)[1:] > opts.branch_jump)
+    lower = np.array([j.lower for j in robot.joints]) - RANGE_SLACK
+    upper = np.array([j.upper for j in robot.joints]) + RANGE_SLACK
+    if (np.any(err > REACHED) or np.any(np.abs(q - pred).max(axis=1)[1:] > opts.branch_jump)
             or np.any(sig < opts.singular_value_min)
             or np.any((q[:, index] < lower) | (q[:, index] > upper))):
         log.debug("joint path: a node between the continuation's fails a check; solving "

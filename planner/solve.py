@@ -22,6 +22,7 @@ from planner import joint_paths
 from planner.chain import chain_of
 from planner.dynamics import PathDynamics, build_path_dynamics
 from planner.errors import ConfigError, InfeasibleError, PlannerError, SolverError
+from planner.golden import golden_maxima
 from planner.joint_paths import JointSpacePath
 from planner.kinematics import IKOptions, solve_joint_path
 from planner.limits import ACTIVE_MARGIN, Dropped, check_at_rest
@@ -226,25 +227,12 @@ def locate_peaks(
     rows, cols = np.nonzero(inner)
     if rows.size == 0:
         return np.zeros(0)
-    lo, hi = tau[cols].copy(), tau[cols + 2].copy()
-    r = (np.sqrt(5.0) - 1.0) / 2.0
-    every = np.arange(rows.size)
 
-    def values(at: np.ndarray) -> np.ndarray:
+    def values(sel: np.ndarray, at: np.ndarray) -> np.ndarray:
         vals, _ = problem.at(x, t_f, at)
-        return np.abs(vals[rows, every])
+        return np.abs(vals[rows[sel], np.arange(sel.size)])
 
-    m1, m2 = hi - r * (hi - lo), lo + r * (hi - lo)
-    f1, f2 = values(m1), values(m2)
-    for _ in range(PEAK_STEPS):
-        # Keep the sub-bracket holding the larger interior value; its other interior point
-        # stays one, so each step evaluates one new point per bracket.
-        left = f1 >= f2
-        hi, lo = np.where(left, m2, hi), np.where(left, lo, m1)
-        m1, m2, kept = (np.where(left, hi - r * (hi - lo), m2),
-                        np.where(left, m1, lo + r * (hi - lo)), np.where(left, f1, f2))
-        new = values(np.where(left, m1, m2))
-        f1, f2 = np.where(left, new, kept), np.where(left, kept, new)
+    lo, hi = golden_maxima(values, tau[cols], tau[cols + 2], max_steps=PEAK_STEPS)
     return 0.5 * (lo + hi)
 
 

@@ -34,12 +34,14 @@ import numpy as np
 import pinocchio as pin
 
 from planner.errors import KinematicsError
+from planner.golden import golden_maxima
 from planner.kinematics import (
     CONTINUATION_STRIDE,
     LWA,
     TaskMap,
     continuation_nodes,
     motion_matrix,
+    taylor,
 )
 from planner.limits import Limit, Motion, all_limits
 from planner.paths import PathSample
@@ -144,9 +146,7 @@ class Anchor:
 
     def predict(self, gamma: float) -> np.ndarray:
         """Taylor prediction of q at γ (rad or m), of fourth order if d4 is known."""
-        h = gamma - self.gamma
-        d3 = self.d3 if self.d4 is None else self.d3 + h / 4 * self.d4
-        return self.q + h * (self.d1 + h / 2 * (self.d2 + h / 3 * d3))
+        return taylor(self.q, self.d1, self.d2, self.d3, gamma - self.gamma, self.d4)
 
 
 class DirectModel:
@@ -387,8 +387,7 @@ def _predictions(anchors: list[Anchor], g: np.ndarray) -> np.ndarray:
     g0 = np.array([a.gamma for a in anchors])
     q, d1, d2, d3 = (np.array([getattr(a, n) for a in anchors]) for n in ("q", "d1", "d2", "d3"))
     d4 = np.array([np.zeros_like(a.d3) if a.d4 is None else a.d4 for a in anchors])
-    h = (g - g0)[:, None]
-    return q + h * (d1 + h / 2 * (d2 + h / 3 * (d3 + h / 4 * d4)))
+    return taylor(q, d1, d2, d3, (g - g0)[:, None], d4)
 
 
 def anchor(d: dict[str, np.ndarray], k: int) -> Anchor:
@@ -537,26 +536,9 @@ def _locate_peaks(direct: DirectModel, t: np.ndarray, d: dict[str, np.ndarray],
                 peaks[i].gamma = float(r["gamma"][m])
         return out
 
-    inv_phi = (np.sqrt(5.0) - 1.0) / 2.0
-    lo, hi = t[np.maximum(ks - 1, 0)], t[np.minimum(ks + 1, n - 1)]
-    x1, x2 = hi - inv_phi * (hi - lo), lo + inv_phi * (hi - lo)
-    every = np.arange(len(cands))
-    both = values(np.r_[every, every], np.r_[x1, x2])
-    f1, f2 = both[: every.size], both[every.size :]
-    xatol = LOCATE_XATOL * direct.plan.t_f
-    while True:
-        active = np.flatnonzero(hi - lo > xatol)
-        if active.size == 0:
-            break
-        # Keep the sub-bracket holding the larger interior value; one new point in each.
-        left = f1[active] >= f2[active]
-        ia, ib = active[left], active[~left]
-        hi[ia], x2[ia], f2[ia] = x2[ia], x1[ia], f1[ia]
-        x1[ia] = hi[ia] - inv_phi * (hi[ia] - lo[ia])
-        lo[ib], x1[ib], f1[ib] = x1[ib], x2[ib], f2[ib]
-        x2[ib] = lo[ib] + inv_phi * (hi[ib] - lo[ib])
-        f_new = values(np.r_[ia, ib], np.r_[x1[ia], x2[ib]])
-        f1[ia], f2[ib] = f_new[: ia.size], f_new[ia.size :]
+    # The values' callback keeps each candidate's best; the brackets themselves are not needed.
+    golden_maxima(values, t[np.maximum(ks - 1, 0)], t[np.minimum(ks + 1, n - 1)],
+                  xatol=LOCATE_XATOL * direct.plan.t_f)
     return peaks
 
 
