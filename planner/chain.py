@@ -35,7 +35,7 @@ MAPS_KEPT = 16
 _AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
 
 
-def _axis(joint: pin.JointModel) -> tuple[str, np.ndarray] | None:
+def joint_axis(joint: pin.JointModel) -> tuple[str, np.ndarray] | None:
     """('R' or 'P', unit axis) of a revolute or prismatic joint, else None.
 
     None also for an unaligned joint whose axis is not a unit vector.
@@ -53,7 +53,7 @@ def _axis(joint: pin.JointModel) -> tuple[str, np.ndarray] | None:
     return None
 
 
-def _rotation(axis: np.ndarray, angle: ca.SX) -> ca.SX:
+def axis_rotation(axis: np.ndarray, angle: ca.SX) -> ca.SX:
     """Rodrigues' rotation about a unit axis by a symbolic angle."""
     k = ca.DM(axis)
     K = ca.skew(k)
@@ -72,7 +72,7 @@ def _frame_pose(model: pin.Model, fid: int, q: ca.SX) -> tuple[ca.SX, ca.SX] | N
     jid = frame.parentJoint
     while jid > 0:
         joint = model.joints[jid]
-        kind_axis = _axis(joint)
+        kind_axis = joint_axis(joint)
         if kind_axis is None:
             log.debug("chain: joint %s (%s) not supported", model.names[jid], joint.shortname())
             return None
@@ -80,7 +80,7 @@ def _frame_pose(model: pin.Model, fid: int, q: ca.SX) -> tuple[ca.SX, ca.SX] | N
         qi = q[joint.idx_q]
         # The joint's own motion, then its placement in the parent: X = M_placement · X_joint(q).
         if kind == "R":
-            Rj = _rotation(axis, qi)
+            Rj = axis_rotation(axis, qi)
             R, p = Rj @ R, Rj @ p
         else:
             p = p + ca.DM(axis) * qi

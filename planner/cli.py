@@ -31,7 +31,13 @@ from planner.errors import ConfigError, PlannerError, SolverError
 from planner.joint_paths import read_csv
 from planner.result import Plan, Trajectory
 from planner.robot import Robot, find_config, load_robot
-from planner.solve import METHODS, PlanOptions, attach_simulation, default_path
+from planner.solve import (
+    METHODS,
+    PlanOptions,
+    attach_simulation,
+    default_path,
+    prepare_simulation,
+)
 from planner.solve import plan as make_plan
 from planner.verify import VerifyReport
 
@@ -501,6 +507,8 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         planning = time.monotonic()
         # The simulation runs beside the figures' workers (it is not in their input).
         simulate, options.simulate = options.simulate, False
+        if simulate:
+            prepare_simulation(robot)
         try:
             result = make_plan(robot, path, options, progress=progress)
             times = {"plan": time.monotonic() - planning}

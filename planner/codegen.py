@@ -17,7 +17,8 @@ CasADi ``external``, or the function itself when it cannot be had.
   naming the reason. Nothing is evicted from the cache.
 * ``PLANNER_CODEGEN=0`` in the environment always interprets.
 
-A compiled copy has no derivatives beyond those compiled with it (``reverse``): only functions
+A compiled copy has no derivatives beyond those compiled with it (``reverse``, or a
+``jac_<name>`` among ``companions``, which CasADi then takes as its Jacobian): only functions
 whose derivatives the caller builds itself, or never evaluates, are compiled.
 """
 
@@ -47,6 +48,8 @@ ENV_CACHE = "PLANNER_CACHE_DIR"
 #: Compiler flags: -O2 pays back its longer compile within a plan; no contraction into fused
 #: multiply-adds, so the compiled arithmetic is the interpreter's, operation for operation.
 FLAGS = ("-O2", "-ffp-contract=off", "-fPIC", "-shared")
+#: Optimisation levels a compilation may ask for instead of FLAGS' -O2.
+LEVELS = ("-O0", "-O1", "-O2")
 #: Longest a compile may take (s) before it is abandoned (and the function interpreted).
 COMPILE_TIMEOUT_S = 120.0
 
@@ -97,10 +100,19 @@ class Compilation:
     Args:
         fn: The function.
         reverse: Also compile its reverse derivative (see :func:`compiled`).
+        companions: Functions compiled into the same library and checked against it (for
+            example fn's own Jacobian, named ``jac_<name>`` with CasADi's signature for it).
+        level: The optimisation level (one of LEVELS): a large function that runs briefly
+            compiles many times faster at -O0.
     """
 
-    def __init__(self, fn: ca.Function, reverse: bool = False) -> None:
+    def __init__(self, fn: ca.Function, reverse: bool = False,
+                 companions: tuple[ca.Function, ...] = (), level: str = "-O2") -> None:
+        if level not in LEVELS:
+            raise ValueError(f"codegen: optimisation level {level!r}; valid: {LEVELS}")
         self.fn = fn
+        self.companions = companions
+        self.flags = (level, *FLAGS[1:])
         self.cc: list[str] = []
         self.key = ""
         self.lib = cache_dir() / f"{fn.name()}.so"
@@ -124,9 +136,11 @@ class Compilation:
         cg.add(fn)
         if reverse:
             cg.add(fn.reverse(1))
+        for companion in companions:
+            cg.add(companion)
         source = cg.dump()
         self.key = hashlib.sha256("\n".join(
-            [source, cc, " ".join(FLAGS), ca.__version__, sys.platform, platform.machine()]
+            [source, cc, " ".join(self.flags), ca.__version__, sys.platform, platform.machine()]
         ).encode()).hexdigest()[:24]
         self.lib = cache_dir() / f"{fn.name()}_{self.key}.so"
         if self.key in _loaded:
@@ -145,7 +159,7 @@ class Compilation:
         src = Path(self._tmp.name) / "fn.c"
         src.write_text(source)
         self._out = Path(self._tmp.name) / self.lib.name
-        self._proc = subprocess.Popen([*self.cc, *FLAGS, str(src), "-o", str(self._out)],
+        self._proc = subprocess.Popen([*self.cc, *self.flags, str(src), "-o", str(self._out)],
                                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                       text=True)
 
@@ -170,6 +184,8 @@ class Compilation:
                 self._finish()
             ext = ca.external(self.fn.name(), str(self.lib))
             _check_same(self.fn, ext)
+            for companion in self.companions:
+                _check_same(companion, ca.external(companion.name(), str(self.lib)))
         except (OSError, RuntimeError, ValueError, subprocess.SubprocessError) as exc:
             if isinstance(exc, ValueError):
                 # A stale or foreign library: the next plan compiles it again.

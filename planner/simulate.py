@@ -1,9 +1,9 @@
 """Open-loop forward simulation of a plan: the arm and its motor circuits driven by the voltage.
 
 The plan fixes the terminal voltage U(t) of every drive. This module integrates the physics the
-plan was computed from, independently of the path tables: Pinocchio's articulated-body
-algorithm (with the rotor inertia N² J_m in ``model.armature``) for the arm, the smoothed joint
-friction and tool contact of planner.friction opposing the motion, and each motor's circuit::
+plan was computed from, independently of the path tables, for the arm (rotor inertia N² J_m
+included), the smoothed joint friction and tool contact of planner.friction opposing the
+motion, and each motor's circuit::
 
     M(q) q̈ + C(q, q̇) q̇ + g(q) + τ_f(q̇) + τ_contact(q, q̇) = T_c
     τ_f = K_c tanh(q̇/ε) + K_v q̇,   τ_contact = μ f_n J_linᵀ v / sqrt(|v|² + ε_v²),  v = J_lin q̇
@@ -14,17 +14,23 @@ the algebraic current I = (U − K_b N q̇)/R. The state starts at rest on the p
 planned start, q̇(0) = 0, I(0) the planned current at t = 0 (that of gravity; friction and
 contact vanish at rest in the smoothed model).
 
+Two implementations of these equations, tested against each other:
+
+* ``cvodes`` (the default): planner.arm_ode's compiled CasADi ODE (a Newton-Euler expression
+  rebuilt from the Pinocchio model, tested against Pinocchio's rnea and aba) with its exact
+  Jacobian, integrated by SUNDIALS' CVODES (BDF) without a Python call per step;
+* ``Radau``, ``BDF``, ``LSODA``: :class:`ArmModel`, Pinocchio's articulated-body algorithm
+  with the exact Jacobian from its ABA derivatives, integrated by scipy's solve_ivp. A robot
+  whose joints arm_ode cannot write is integrated this way.
+
 The electrical time constants L/R (0.02–0.3 ms for the SCARA's motors) are four to five orders
-of magnitude below the motion's duration, so the system is stiff: it is integrated with an
-implicit method (scipy's Radau, or LSODA/BDF), given the right-hand side's
-exact Jacobian (Pinocchio's ABA derivatives and the chain rule through the friction, contact and
-drive torques) instead of finite differences of it. U(t) is sampled from the plan
-on a fine grid and interpolated by cubic splines, one per interval between the timing's knots
-(U is only C¹ across a degree-5 B-spline's knots), sampled up to 20 times denser where a
-joint's Coulomb friction turns (|q̇| < 5 ε: tanh(q̇/ε) switches within ~ε/|q̈|, milliseconds in a fast
-plan, and the voltage's R I term with it). The default tolerances (rtol 1e-6) leave an
-integration error far below any deviation that matters, in fewer evaluations than rtol 1e-8,
-which gives the tighter check.
+of magnitude below the motion's duration, so the system is stiff: both are implicit methods
+given the exact Jacobian. U(t) is sampled from the plan on a fine grid and interpolated by
+cubic splines, one per interval between the timing's knots (U is only C¹ across a degree-5
+B-spline's knots), sampled up to 20 times denser where a joint's Coulomb friction turns
+(|q̇| < 5 ε: tanh(q̇/ε) switches within ~ε/|q̈|, milliseconds in a fast plan, and the
+voltage's R I term with it). The default tolerances (rtol 1e-10) keep the integration error
+well below the deviations that remain from the tables and the voltage's interpolation.
 
 Open loop, nothing pulls the arm back to the plan: velocity errors decay (the back-EMF acts as
 a strong viscous damper, N² K_m K_b / R, under voltage drive) but position errors integrate and
@@ -50,6 +56,7 @@ from scipy.interpolate import CubicSpline, PPoly
 from scipy.linalg import get_lapack_funcs
 from scipy.sparse import issparse
 
+from planner import arm_ode
 from planner.errors import SolverError
 from planner.kinematics import motion_matrix
 from planner.result import Plan
@@ -58,7 +65,9 @@ log = logging.getLogger(__name__)
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 LOCAL = pin.ReferenceFrame.LOCAL
 
-METHODS = ("Radau", "BDF", "LSODA")
+#: Integrators: SUNDIALS' CVODES on the compiled ODE (planner.arm_ode), or scipy's stiff
+#: solve_ivp methods on ArmModel (Pinocchio's ABA, one Python call per evaluation).
+METHODS = ("cvodes", "Radau", "BDF", "LSODA")
 
 _LAPACK: dict[tuple[str, np.dtype], Any] = {}
 
@@ -198,6 +207,18 @@ class PiecewiseCubic:
         # One contiguous (4, n) block per piece, so that a lookup touches one slab.
         self._c = np.ascontiguousarray(np.moveaxis(np.asarray(c, dtype=float), 1, 0))
         self._last = self._c.shape[0] - 1
+
+    def bernstein(self) -> tuple[np.ndarray, np.ndarray]:
+        """The same pieces as a cubic B-spline: knots (s) and coefficients (4 m, n).
+
+        Every breakpoint is a knot of multiplicity four, so each piece's four B-splines are
+        its Bernstein polynomials and the spline reproduces the pieces exactly.
+        """
+        x = np.asarray(self._x)
+        h = np.diff(x)[:, None]
+        c3, c2, c1, c0 = (self._c[:, i, :] * h ** (3 - i) for i in range(4))  # in u = s / h
+        b = np.stack([c0, c0 + c1 / 3, c0 + (2 * c1 + c2) / 3, c0 + c1 + c2 + c3], axis=1)
+        return np.repeat(x, 4), b.reshape(-1, b.shape[2])
 
     def __call__(self, t: Any) -> np.ndarray:
         """The signals at t (s): (n,) for a scalar t, else (K, n); the end pieces extrapolate."""
@@ -600,11 +621,25 @@ def _plan_signals(
     return u, planned_torque, time.perf_counter() - t0, start
 
 
+def prepare(robot: Any) -> None:
+    """Build the robot's compiled ODE and start its compiler (planner.arm_ode), if it has one.
+
+    plan() calls this before it optimises, so that the compiler has finished by the time the
+    simulation runs; later plans of the same robot find the ODE built.
+    """
+    arm_ode.ode_for(ArmModel(robot, None, _no_signal))
+
+
+def _no_signal(t: Any) -> np.ndarray:
+    """Stands for the planned torque where only the robot's ODE is built (never evaluated)."""
+    raise SolverError("simulation: no planned signal was given")
+
+
 def simulate(
     plan: Plan,
-    rtol: float = 1e-6,
-    atol: float = 1e-9,
-    method: str = "Radau",
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+    method: str = "cvodes",
     rate: float = 200.0,
     voltage_rate: float = 1000.0,
     refine: int = 20,
@@ -615,7 +650,9 @@ def simulate(
         plan: A planner.result.Plan (t_f, robot, sample_at).
         rtol: Relative tolerance of the integrator.
         atol: Absolute tolerance (rad, rad/s and A alike).
-        method: A stiff solve_ivp method: ``Radau`` (default), ``BDF`` or ``LSODA``.
+        method: ``cvodes`` (default: the compiled ODE of planner.arm_ode; a robot it cannot
+            write is integrated with Radau instead), or a stiff solve_ivp method on ArmModel:
+            ``Radau``, ``BDF`` or ``LSODA``.
         rate: Output samples per second (Hz); the first is t = 0, the last t = t_f.
         voltage_rate: Samples per second of the planned voltage (and torque) for its spline
             (Hz; at least 2001 samples in all).
@@ -640,37 +677,52 @@ def simulate(
     y0 = np.concatenate([q0, np.zeros(nq), i0[arm.states]])
     n_out = min(max(2, int(np.ceil(plan.t_f * rate)) + 1), MAX_OUTPUT_SAMPLES)
     t_out = np.linspace(0.0, plan.t_f, n_out)
-    t0 = time.perf_counter()
-    try:
-        sol = solve_ivp(
-            arm.rhs,
-            (0.0, plan.t_f),
-            y0,
-            method=LapackRadau if method == "Radau" else method,
-            t_eval=t_out,
-            jac=arm.jac,
-            rtol=rtol,
-            atol=atol,
-        )
-    except (ValueError, FloatingPointError) as exc:
-        raise SolverError(f"simulation: the integrator failed ({exc})") from exc
-    wall = time.perf_counter() - t0
-    if sol.status != 0:
-        raise SolverError(
-            f"simulation: {method} stopped at t = {sol.t[-1]:.6g} s of {plan.t_f:.6g} s "
-            f"({sol.message}); loosen rtol/atol or check the plan"
-        )
-    y = sol.y.T
+    ode = arm_ode.ode_for(arm) if method == "cvodes" else None
+    if method == "cvodes" and ode is None:
+        log.info("simulation: no compiled ODE for %s's joints; integrating with Radau",
+                 robot.name)
+        method = "Radau"
+    if ode is not None:
+        torque = tau_spline.bernstein() if arm.free.size else None
+        y, stats = arm_ode.integrate(ode, u_spline.bernstein(), torque, y0, t_out, rtol, atol)
+        wall = stats["wall_time_s"]
+        counts = (stats["nfevals"], stats["n_call_jacF"], stats["nlinsetups"])
+        status, message = 0, f"CVODES reached t_f in {stats['nsteps']} steps"
+        t_sol = t_out
+    else:
+        t0 = time.perf_counter()
+        try:
+            sol = solve_ivp(
+                arm.rhs,
+                (0.0, plan.t_f),
+                y0,
+                method=LapackRadau if method == "Radau" else method,
+                t_eval=t_out,
+                jac=arm.jac,
+                rtol=rtol,
+                atol=atol,
+            )
+        except (ValueError, FloatingPointError) as exc:
+            raise SolverError(f"simulation: the integrator failed ({exc})") from exc
+        wall = time.perf_counter() - t0
+        if sol.status != 0:
+            raise SolverError(
+                f"simulation: {method} stopped at t = {sol.t[-1]:.6g} s of {plan.t_f:.6g} s "
+                f"({sol.message}); loosen rtol/atol or check the plan"
+            )
+        y, t_sol = sol.y.T, sol.t
+        counts = (int(sol.nfev), int(sol.njev), int(sol.nlu))
+        status, message = int(sol.status), str(sol.message)
     q, qd, i_state = y[:, :nq], y[:, nq : 2 * nq], y[:, 2 * nq :]
-    current = arm.currents(sol.t, qd, i_state)
+    current = arm.currents(t_sol, qd, i_state)
     current[:, ~arm.driven] = np.nan
-    ref = plan.sample_at(sol.t)
+    ref = plan.sample_at(t_sol)
     tool = np.array([robot.tool_position(qk) for qk in q])
     dq = np.abs(q - ref.q)
     dev_tool = np.linalg.norm(tool - ref.ee, axis=1)
     cur_dev = np.abs(current - ref.current)[:, arm.driven]
     result = SimulationResult(
-        t=sol.t,
+        t=t_sol,
         q=q,
         qd=qd,
         current=current,
@@ -687,11 +739,11 @@ def simulate(
         method=method,
         rtol=rtol,
         atol=atol,
-        nfev=int(sol.nfev),
-        njev=int(sol.njev),
-        nlu=int(sol.nlu),
-        status=int(sol.status),
-        message=str(sol.message),
+        nfev=counts[0],
+        njev=counts[1],
+        nlu=counts[2],
+        status=status,
+        message=message,
         wall_time_s=wall,
         sample_time_s=sample_time,
         voltage_samples=n_samples,

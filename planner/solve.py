@@ -956,6 +956,8 @@ def plan(
     dyn = dynamics or prepare(robot, path, opts, progress)
     check_at_rest(dyn.tables, dyn.robot, dyn.gamma)
     start_compiling(dyn)  # the compilers run while the bound is computed
+    if opts.simulate:
+        prepare_simulation(robot)
     warnings: list[str] = []
     # The bound comes first: its TOPP-RA profile tells the B-spline refinement where the
     # plan loses time. A failing bound never stops the plan (it is reported with it).
@@ -986,6 +988,20 @@ def plan(
     if chain is not None:
         chain.collect()  # a compiler done by now: its library goes into the cache
     return result
+
+
+def prepare_simulation(robot: Robot) -> None:
+    """Build the robot's simulation model and start compiling it (planner.simulate.prepare).
+
+    Called before the optimisation, so that the simulation finds it compiled; a model that
+    cannot be built is left to the simulation to report.
+    """
+    from planner.simulate import prepare
+
+    try:
+        prepare(robot)
+    except PlannerError as exc:
+        log.debug("simulation model not prepared: %s", exc)
 
 
 def attach_simulation(result: Plan, progress: Progress | None = None) -> None:
@@ -1047,5 +1063,13 @@ def _verified_plan(
     return result
 
 
-__all__ = ["METHODS", "BSplineOptions", "PaperOptions", "PlanOptions", "attach_simulation", "plan",
-           "prepare"]
+__all__ = [
+    "METHODS",
+    "BSplineOptions",
+    "PaperOptions",
+    "PlanOptions",
+    "attach_simulation",
+    "plan",
+    "prepare",
+    "prepare_simulation",
+]

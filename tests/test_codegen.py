@@ -163,3 +163,25 @@ def test_a_forked_child_leaves_the_compile_to_its_parent(
     assert compiled is not fn and job.lib.exists()
     np.testing.assert_allclose(np.array(compiled([0.1, 0.2, 0.3])),
                                np.array(fn([0.1, 0.2, 0.3])), rtol=0, atol=1e-15)
+
+
+@needs_compiler
+def test_companions_are_compiled_and_checked_with_the_function(cache: Path) -> None:
+    # A hand-written Jacobian named jac_<name> becomes the external's Jacobian; the level is
+    # part of the library's key; a companion that disagrees with the library is caught.
+    x = ca.SX.sym("x", 2)
+    fn = ca.Function("companion_probe", [x], [ca.sin(x) * x[0]], ["x"], ["y"])
+    out = ca.SX.sym("out_y", 2)
+    jac = ca.Function("jac_companion_probe", [x, out], [ca.jacobian(ca.sin(x) * x[0], x)],
+                      ["x", "out_y"], ["jac_y_x"])
+    job = codegen.Compilation(fn, companions=(jac,), level="-O0")
+    assert job.flags[0] == "-O0" and "-O0" not in job.lib.name
+    other = codegen.Compilation(fn, companions=(jac,))
+    assert job.key != other.key  # -O2 is another library
+    assert other.result().is_a("External")
+    ext = job.result()
+    assert ext.is_a("External") and ext.jacobian().is_a("External")
+    np.testing.assert_allclose(np.array(ext.jacobian()([0.3, -0.7], 0)),
+                               np.array(jac([0.3, -0.7], 0)), rtol=0, atol=1e-15)
+    with pytest.raises(ValueError, match="level"):
+        codegen.Compilation(fn, level="-O3")

@@ -28,13 +28,15 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+import casadi as ca
 import numpy as np
 import pytest
-from conftest import DATA, FD6, FD6_OFFSETS, hand_plan
+from conftest import DATA, FD6, FD6_OFFSETS, ROOT, hand_plan
 from scipy.integrate import Radau, solve_ivp
 from scipy.interpolate import PPoly
 from test_bound import optimised_scara_plan
 
+from planner import arm_ode, codegen
 from planner.dynamics import PathDynamics, build_path_dynamics
 from planner.errors import SolverError
 from planner.friction import Contact, JointFriction
@@ -97,15 +99,51 @@ def test_faster_plan_is_followed_open_loop(scara: Robot, scara_dyn: PathDynamics
 
 
 def test_default_tolerances(scara: Robot, scara_dyn: PathDynamics) -> None:
-    # plan()'s check runs at simulate()'s defaults: still within the bound on a fast plan,
-    # and the integrator's error shrinks with the tolerance (it is not a model mismatch).
+    # plan()'s check runs at simulate()'s defaults (CVODES on the compiled ODE, rtol 1e-10):
+    # within the bound on a fast plan, and the integrator's error shrinks with the tolerance
+    # (it is not a model mismatch).
     plan = hand_plan(scara, scara_dyn, 8.3)
     res = simulate(plan)
-    assert (res.rtol, res.atol) == (1e-6, 1e-9)
+    assert (res.method, res.rtol, res.atol) == ("cvodes", 1e-10, 1e-12)
     check_close(res)
-    precise = simulate(plan, **PRECISE)
-    assert precise.max_joint_deviation < 0.2 * res.max_joint_deviation
-    assert precise.nfev > res.nfev
+    loose = simulate(plan, rtol=1e-6, atol=1e-9)
+    assert res.max_joint_deviation < 0.2 * loose.max_joint_deviation
+    assert res.nfev > loose.nfev
+
+
+@pytest.mark.parametrize("case", ["scara", "mixed_scara"])
+def test_cvodes_and_radau_agree(case: str, scara: Robot, scara_dyn: PathDynamics) -> None:
+    # Two integrators of two implementations of the same physics: CVODES on the compiled
+    # CasADi ODE (planner.arm_ode) and Radau on Pinocchio's ABA (ArmModel), both precise.
+    robot = scara if case == "scara" else mixed_scara(scara)
+    dyn = PathDynamics(robot, scara_dyn.joint_path, scara_dyn.tables)
+    plan = hand_plan(robot, dyn, 8.3)
+    fast = simulate(plan, rtol=1e-10, atol=1e-12)
+    ref = simulate(plan, method="Radau", rtol=1e-10, atol=1e-12)
+    assert (fast.method, ref.method) == ("cvodes", "Radau")
+    np.testing.assert_array_equal(fast.t, ref.t)
+    np.testing.assert_allclose(fast.q, ref.q, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(fast.qd, ref.qd, rtol=0, atol=1e-7)
+    driven = ~np.isnan(ref.current[0])
+    np.testing.assert_allclose(fast.current[:, driven], ref.current[:, driven], rtol=0,
+                               atol=1e-6 * np.abs(ref.current[:, driven]).max())
+
+
+def test_a_robot_without_an_ode_is_integrated_with_radau(
+    scara: Robot, scara_dyn: PathDynamics, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(arm_ode, "ode_for", lambda arm: None)
+    res = simulate(hand_plan(scara, scara_dyn, 8.3))
+    assert res.method == "Radau"
+    check_close(res)
+
+
+def test_a_failing_cvodes_run_raises(
+    scara: Robot, scara_dyn: PathDynamics, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(arm_ode, "MAX_STEPS", 3)
+    with pytest.raises(SolverError, match=r"simulation: CVODES failed .*method='Radau'"):
+        simulate(hand_plan(scara, scara_dyn, 8.3))
 
 
 def test_deviation_detects_a_drive_error(scara: Robot, scara_dyn: PathDynamics) -> None:
@@ -248,6 +286,82 @@ def test_exact_jacobian_matches_finite_differences(case: str, scara: Robot, ur5:
         fd = fd_jacobian(lambda z: arm.rhs(0.5, z), y, h)
         floor = 1e-7 * np.abs(jac).max(axis=1, keepdims=True)
         assert np.all(np.abs(jac - fd) <= 1e-5 * np.abs(jac) + floor), (case, jac - fd)
+
+
+@pytest.mark.parametrize("case", ["scara", "mixed_scara", "mixed_ur5", "driven_slider", "panda"])
+def test_compiled_ode_is_the_arm_model(case: str, scara: Robot, ur5: Robot) -> None:
+    # planner.arm_ode's ODE (CasADi Newton-Euler, chain Jacobian) against ArmModel (Pinocchio):
+    # the right-hand side and its written-out Jacobian in y against ArmModel.jac, and its
+    # Jacobian in the inputs U and T_c against central differences of ArmModel.rhs.
+    builders = {
+        "scara": lambda: scara,
+        "mixed_scara": lambda: mixed_scara(scara),
+        "mixed_ur5": lambda: mixed_ur5(ur5, scara),
+        "driven_slider": lambda: driven_slider(scara),
+        "panda": lambda: load_robot(ROOT / "robots" / "panda.yaml"),
+    }
+    robot = builders[case]()
+    rng = np.random.default_rng(8)
+    n = robot.nq
+    inputs = {"U": rng.uniform(-20.0, 20.0, n), "T": rng.uniform(-2.0, 2.0, n)}
+    arm = ArmModel(robot, lambda t: inputs["U"], lambda t: inputs["T"])
+    ode = arm_ode.build_ode(arm)
+    assert ode is not None and ode.size == arm.size
+    for y in random_states(arm, rng, 4):
+        u, tc = inputs["U"].copy(), inputs["T"].copy()
+        ref = arm.rhs(0.0, y)
+        scale = np.abs(ref).max()
+        np.testing.assert_allclose(np.array(ode.rhs(y, u, tc)).ravel(), ref, rtol=0,
+                                   atol=1e-12 * scale)
+        jac_y, jac_u, jac_t = (np.array(b) for b in ode.jacobian(y, u, tc, 0))
+        ref_jac = arm.jac(0.0, y)
+        np.testing.assert_allclose(jac_y, ref_jac, rtol=0, atol=1e-11 * np.abs(ref_jac).max())
+        for key, block in (("U", jac_u), ("T", jac_t)):
+            def rhs_at(x: np.ndarray, key: str = key, y: np.ndarray = y) -> np.ndarray:
+                inputs[key] = x
+                arm._cache.clear()
+                return arm.rhs(0.0, y)
+
+            fd = fd_jacobian(rhs_at, (u if key == "U" else tc).copy(), np.full(n, 1e-2))
+            inputs["U"], inputs["T"] = u, tc
+            arm._cache.clear()
+            floor = 1e-8 * scale  # the differences' rounding, ~1e-16 |f| / h
+            assert np.all(np.abs(block - fd) <= 1e-7 * np.abs(fd) + floor), (case, key)
+
+
+def test_compiled_ode_carries_its_own_jacobian(scara: Robot) -> None:
+    # The compiled library holds rhs and its written-out Jacobian, which CasADi takes as the
+    # external's Jacobian (what CVODES calls); both equal the interpreted functions.
+    if not codegen.enabled() or codegen.compiler() is None:
+        pytest.skip("no C compiler")
+    arm = ArmModel(mixed_scara(scara), lambda t: np.zeros(2), lambda t: np.zeros(2))
+    ode = arm_ode.build_ode(arm)
+    fn = ode.function()
+    assert fn is ode.rhs  # not compiling until asked
+    ode.start_compiling()
+    fn = ode.function()
+    assert fn.is_a("External")
+    jac = fn.jacobian()
+    assert jac.name() == "jac_arm_ode" and jac.is_a("External")
+    rng = np.random.default_rng(9)
+    for y in random_states(arm, rng, 3):
+        u, tc = rng.normal(size=2), rng.normal(size=2)
+        np.testing.assert_allclose(np.array(fn(y, u, tc)), np.array(ode.rhs(y, u, tc)),
+                                   rtol=1e-14, atol=1e-14)
+        for a, b in zip(jac(y, u, tc, 0), ode.jacobian(y, u, tc, 0), strict=True):
+            np.testing.assert_allclose(np.array(a), np.array(b), rtol=1e-14, atol=1e-14)
+
+
+def test_bernstein_form_is_the_piecewise_cubic() -> None:
+    rng = np.random.default_rng(4)
+    x = np.cumsum(rng.uniform(0.01, 0.1, 31))
+    c = rng.normal(size=(4, 30, 2))
+    knots, coeffs = PiecewiseCubic(c, x).bernstein()
+    t = ca.MX.sym("t")
+    fn = ca.Function("u", [t], [arm_ode.spline_of_t(t, knots, coeffs)])
+    ts = np.concatenate([rng.uniform(x[0], x[-1], 200), x])
+    got = np.array([np.array(fn(v)).ravel() for v in ts])
+    np.testing.assert_allclose(got, PPoly(c, x)(ts), rtol=1e-12, atol=1e-12)
 
 
 def test_resistive_derivatives_match_finite_differences(ur5: Robot, scara: Robot) -> None:

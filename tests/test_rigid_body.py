@@ -1,0 +1,71 @@
+"""The Newton-Euler expression (planner.rigid_body) against Pinocchio's rnea, crba and aba.
+
+The oracles are Pinocchio's own algorithms on the same model, at random states of the three
+arms and of a chain of unaligned and aligned, revolute and prismatic joints with random
+inertias and rotor inertias.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+import pytest
+from test_chain import MODELS, random_states
+
+from planner.rigid_body import inverse_dynamics, mass_matrix_and_bias, supported
+
+
+def with_armature(model: pin.Model) -> pin.Model:
+    """The model with random rotor inertias (kg m²), so that the armature term is checked."""
+    model = model.copy()
+    model.armature = np.random.default_rng(3).uniform(0.01, 0.5, model.nv)
+    return model
+
+
+CASES = [(name, with_armature(model)) for name, model, _ in MODELS]
+
+
+def functions(model: pin.Model) -> tuple[ca.Function, ca.Function]:
+    q, v, a = (ca.SX.sym(s, model.nv) for s in "qva")
+    tau = inverse_dynamics(model, q, v, a)
+    M, bias = mass_matrix_and_bias(model, q, v)
+    return ca.Function("rnea", [q, v, a], [tau]), ca.Function("mass", [q, v], [M, bias])
+
+
+@pytest.mark.parametrize(("name", "model"), CASES, ids=[c[0] for c in CASES])
+def test_inverse_dynamics_is_pinocchios_rnea(name: str, model: pin.Model) -> None:
+    rnea, _ = functions(model)
+    data = model.createData()
+    qs, vs, accs = random_states(model, 10, seed=4)
+    for q, v, a in zip(qs, vs, accs, strict=True):
+        ref = pin.rnea(model, data, q, v, a)
+        got = np.array(rnea(q, v, a)).ravel()
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * max(1.0, np.abs(ref).max()))
+
+
+@pytest.mark.parametrize(("name", "model"), CASES, ids=[c[0] for c in CASES])
+def test_mass_matrix_and_forward_dynamics_are_pinocchios(name: str, model: pin.Model) -> None:
+    _, mass = functions(model)
+    data = model.createData()
+    qs, vs, taus = random_states(model, 10, seed=5)
+    for q, v, tau in zip(qs, vs, taus, strict=True):
+        M, bias = (np.array(x) for x in mass(q, v))
+        M_ref = pin.crba(model, data, q)
+        M_ref = np.triu(M_ref) + np.triu(M_ref, 1).T
+        np.testing.assert_allclose(M, M_ref, rtol=0, atol=1e-12 * np.abs(M_ref).max())
+        np.testing.assert_allclose(bias.ravel(), pin.nle(model, data, q, v), rtol=0,
+                                   atol=1e-12 * max(1.0, np.abs(bias).max()))
+        qdd = np.linalg.solve(M, tau - bias.ravel())
+        ref = pin.aba(model, data, q, v, tau)
+        np.testing.assert_allclose(qdd, ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
+
+
+def test_an_unknown_joint_gives_no_expression() -> None:
+    model = pin.Model()
+    jid = model.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")
+    model.appendBodyToJoint(jid, pin.Inertia.Random(), pin.SE3.Identity())
+    q, v, a = (ca.SX.sym(s, n) for s, n in (("q", model.nq), ("v", model.nv), ("a", model.nv)))
+    assert not supported(model)
+    assert inverse_dynamics(model, q, v, a) is None
+    assert mass_matrix_and_bias(model, q, v) is None
