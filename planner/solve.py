@@ -55,13 +55,14 @@ DUAL_WARM_START = {
 }
 #: IPOPT options of a re-solve started from a nearby optimum (see REFINE_IPOPT).
 WARM_IPOPT = {"bound_push": 1e-8, "bound_frac": 1e-8}
-#: IPOPT options of the refinement's warm-started solves: the start is the previous optimum
-#: (feasible, on its active bounds), which IPOPT's default bound push would move by 1 % of
-#: each variable's range; an iteration cap, since a round that stalls is dropped anyway; and
-#: a barrier that starts small and only decreases: the adaptive rule would open it up again
-#: and walk the iterate away from the start (several times the iterations).
+#: IPOPT options of the refinement's warm-started solves: the start is the previous optimum,
+#: slowed down until it meets the new samples (feasible_start) and on its active bounds,
+#: which IPOPT's default bound push would move by 1 % of each variable's range; an iteration
+#: cap, since a round that stalls is dropped anyway; and a barrier that starts small and only
+#: decreases: a larger one (or the adaptive rule, which opens it up again) walks the iterate
+#: percents away from the start before it comes back.
 REFINE_IPOPT = {"bound_push": 1e-8, "bound_frac": 1e-8, "max_iter": 300,
-                "mu_strategy": "monotone", "mu_init": 1e-4}
+                "mu_strategy": "monotone", "mu_init": 1e-6}
 #: A refinement round may take this many times the previous round's IPOPT time (at least
 #: ROUND_TIME_MIN_S): a warm start that the barrier throws far from the optimum can make
 #: every iteration slow (ill-conditioned KKT systems), and the round is dropped anyway.
@@ -371,7 +372,10 @@ def _solve(
     """
     keep = None if duals is None else duals.problem.keep
     if screen and (duals is None or keep is not None):
-        _, near = _near_bounds(sampled_limits(dyn, timing, tau), x0, t_f0)
+        probe = sampled_limits(dyn, timing, tau)
+        if duals is None:
+            t_f0 = feasible_start(probe, x0, t_f0, limit_bound(backoff, tighten))
+        _, near = _near_bounds(probe, x0, t_f0)
         keep = (near >= SCREEN) | (False if keep is None else keep)
     args = (dyn, timing, tau, opts, progress, backoff, ipopt, tighten, rms_tighten)
     solved = _solve_rows(*args, x0, t_f0, duals, keep)
@@ -490,6 +494,31 @@ def _solve_rows(
 #: (most rows are far from their bounds, and each costs IPOPT a slack and a KKT row). Every
 #: solution is still checked on all limits, and a re-solve adds back what it needs.
 SCREEN = 0.5
+
+
+#: Slow-downs tried by :func:`feasible_start`, and the share of its bound a limit may reach.
+FEASIBLE_STEPS, FEASIBLE_SHARE = 20, 1.0 - 1e-7
+
+
+def feasible_start(probe: SampledLimits, x: np.ndarray, t_f: float,
+                   bound: np.ndarray | float) -> float:
+    """t_f (s) slowed down until the timing x meets the pointwise limits at the samples.
+
+    A refinement round starts from the last round's optimum, which exceeds its limits at the
+    new samples between the old ones (by up to a few percent where it rides them). From an
+    infeasible start IPOPT first restores feasibility, and its barrier walks the iterate far
+    from the optimum; a start slowed down just enough lets the barrier start small instead.
+    Each step stretches t_f by half the largest excess (exact for a limit on q̈, which scales
+    as 1/t_f², too little for a speed limit, hence the steps); a start that no step makes
+    feasible (a static excess) is left to IPOPT.
+    """
+    for _ in range(FEASIBLE_STEPS):
+        lim, _ = probe.at(x, t_f, probe.tau)
+        worst = float(np.max(np.abs(lim) / bound, initial=0.0))
+        if worst <= FEASIBLE_SHARE:
+            break
+        t_f *= 1.0 + 0.5 * (worst - FEASIBLE_SHARE)
+    return t_f
 
 
 def _near_bounds(probe: SampledLimits, x: np.ndarray, t_f: float) -> tuple[np.ndarray, ...]:
