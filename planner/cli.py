@@ -31,13 +31,7 @@ from planner.errors import ConfigError, PlannerError, SolverError
 from planner.joint_paths import read_csv
 from planner.result import Plan, Trajectory
 from planner.robot import Robot, find_config, load_robot
-from planner.solve import (
-    METHODS,
-    PlanOptions,
-    attach_simulation,
-    default_path,
-    prepare_simulation,
-)
+from planner.solve import METHODS, PlanOptions, default_path
 from planner.solve import plan as make_plan
 from planner.verify import VerifyReport
 
@@ -351,15 +345,10 @@ def plan_options(args: argparse.Namespace) -> PlanOptions:
 
 
 def write_outputs(plan: Plan, traj: Trajectory, args: argparse.Namespace, staging: Path,
-                  joint_trajectory: Path | None, simulate: bool = False,
-                  progress: Any = None) -> float:
+                  joint_trajectory: Path | None) -> None:
     """Stage the CSV, the figures, the page and the joint trajectory (the report is last).
 
-    The figures render in forked workers meanwhile; with ``simulate``, the plan's simulation
-    runs here first (planner.solve.attach_simulation, reporting to ``progress``).
-
-    Returns:
-        The simulation's wall time (s), 0 without.
+    The figures render in forked workers while the rest is written here.
     """
     figures: Any = None
     if not args.no_plots:
@@ -367,11 +356,6 @@ def write_outputs(plan: Plan, traj: Trajectory, args: argparse.Namespace, stagin
 
         figures = plots.start_figures(plan, traj, staging, workers=plots.FIGURE_WORKERS)
     try:
-        simulation_s = 0.0
-        if simulate:
-            start = time.monotonic()
-            attach_simulation(plan, progress)
-            simulation_s = time.monotonic() - start
         export.write_trajectory_csv(traj, plan.robot, plan.path.unit,
                                     staging / export.TRAJECTORY_FILE)
         if args.html:
@@ -385,7 +369,6 @@ def write_outputs(plan: Plan, traj: Trajectory, args: argparse.Namespace, stagin
     finally:
         if figures is not None:
             figures.close()
-    return simulation_s
 
 
 def _inputs(robot: Robot) -> str:
@@ -505,23 +488,16 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         jt_file = _stage_joint_trajectory(outset, args.joint_trajectory)
         progress = None if args.quiet else Progress()
         planning = time.monotonic()
-        # The simulation runs beside the figures' workers (it is not in their input).
-        simulate, options.simulate = options.simulate, False
-        if simulate:
-            prepare_simulation(robot)
         try:
             result = make_plan(robot, path, options, progress=progress)
             times = {"plan": time.monotonic() - planning}
             _check_output_size(result.t_f, args.rate)
             writing = time.monotonic()
             traj = result.sample(args.rate, hold_to_grid=args.hold_to_grid)
-            simulation_s = write_outputs(result, traj, args, outset.staging, jt_file,
-                                         simulate=simulate, progress=progress)
+            write_outputs(result, traj, args, outset.staging, jt_file)
         finally:
             if progress is not None:
                 progress.close()
-        times["plan"] += simulation_s  # the simulation is part of the plan
-        writing += simulation_s
         extra = {
             "command": ["planner", *argv],
             "rate_hz": args.rate,

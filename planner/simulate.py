@@ -630,6 +630,13 @@ def prepare(robot: Any) -> None:
     arm_ode.ode_for(ArmModel(robot, None, _no_signal))
 
 
+def ready_to_simulate(robot: Any) -> None:
+    """:func:`prepare`, and wait for its compiler: what a forked simulation must find done."""
+    ode = arm_ode.ode_for(ArmModel(robot, None, _no_signal))
+    if ode is not None:
+        ode.function()
+
+
 def _no_signal(t: Any) -> np.ndarray:
     """Stands for the planned torque where only the robot's ODE is built (never evaluated)."""
     raise SolverError("simulation: no planned signal was given")

@@ -1011,7 +1011,7 @@ def plan(
             result.lower_bound, result.bound = bound.t_f, bound
         else:
             result.bound_error = bound_error
-    if opts.simulate:
+    if opts.simulate and result.simulation is None and result.simulation_error is None:
         attach_simulation(result, progress)
     chain = chain_of(robot.model, robot.tool_frame_id)
     if chain is not None:
@@ -1033,7 +1033,8 @@ def prepare_simulation(robot: Robot) -> None:
         log.debug("simulation model not prepared: %s", exc)
 
 
-def attach_simulation(result: Plan, progress: Progress | None = None) -> None:
+def attach_simulation(result: Plan, progress: Progress | None = None,
+                      job: Any | None = None) -> None:
     """Simulate a plan open loop (planner.simulate) into ``result.simulation``.
 
     A failing simulation never fails the plan: its message goes to ``simulation_error``.
@@ -1041,11 +1042,13 @@ def attach_simulation(result: Plan, progress: Progress | None = None) -> None:
     Args:
         result: The plan.
         progress: Called as progress("simulate", {max_joint_deviation}) when it is done.
+        job: The plan's simulation already on its way (planner.simulation_job), to collect;
+            None simulates here.
     """
     from planner.simulate import simulate
 
     try:
-        result.simulation = simulate(result)
+        result.simulation = simulate(result) if job is None else job.result()
     except PlannerError as exc:
         result.simulation_error = str(exc)
         log.warning("simulation not available: %s", exc)
@@ -1078,17 +1081,31 @@ def _verified_plan(
     )
     log.info("plan: t_f = %.6g s (%s), active: %s", result.t_f, opts.method,
              ", ".join(result.active_limits) or "none")
+    job = None
+    if opts.simulate and opts.verify:
+        from planner.simulation_job import start_simulation
+
+        job = start_simulation(result)  # beside the verification, in a forked process
     if opts.verify:
         from planner.verify import verify
 
-        result.verification = verify(result)
+        try:
+            result.verification = verify(result)
+        except BaseException:
+            if job is not None:
+                job.close()
+            raise
         if progress:
             progress("verify", {"ok": result.verification.ok})
         if not result.verification.ok:
+            if job is not None:
+                job.close()
             return SolverError(
                 f"plan fails the independent verification: {result.verification.summary()}",
                 status="verification failed",
             )
+    if job is not None:
+        attach_simulation(result, progress, job)
     return result
 
 
