@@ -22,6 +22,7 @@ from planner import joint_paths
 from planner.chain import chain_of
 from planner.dynamics import PathDynamics, build_path_dynamics
 from planner.errors import ConfigError, InfeasibleError, PlannerError, SolverError
+from planner.forked import ForkedCall
 from planner.golden import golden_maxima
 from planner.joint_paths import JointSpacePath
 from planner.kinematics import IKOptions, solve_joint_path
@@ -1034,7 +1035,7 @@ def prepare_simulation(robot: Robot) -> None:
 
 
 def attach_simulation(result: Plan, progress: Progress | None = None,
-                      job: Any | None = None) -> None:
+                      job: ForkedCall | None = None) -> None:
     """Simulate a plan open loop (planner.simulate) into ``result.simulation``.
 
     A failing simulation never fails the plan: its message goes to ``simulation_error``.
@@ -1042,8 +1043,8 @@ def attach_simulation(result: Plan, progress: Progress | None = None,
     Args:
         result: The plan.
         progress: Called as progress("simulate", {max_joint_deviation}) when it is done.
-        job: The plan's simulation already on its way (planner.simulation_job), to collect;
-            None simulates here.
+        job: The plan's simulation already on its way (a planner.forked.ForkedCall of
+            simulate), to collect; None simulates here.
     """
     from planner.simulate import simulate
 
@@ -1083,9 +1084,10 @@ def _verified_plan(
              ", ".join(result.active_limits) or "none")
     job = None
     if opts.simulate and opts.verify:
-        from planner.simulation_job import start_simulation
+        from planner.simulate import ready_to_simulate, simulate
 
-        job = start_simulation(result)  # beside the verification, in a forked process
+        ready_to_simulate(robot)  # the child must find the simulation's ODE compiled
+        job = ForkedCall(simulate, result, name="simulation")  # beside the verification
     if opts.verify:
         from planner.verify import verify
 

@@ -1,0 +1,104 @@
+"""planner.forked: work in a forked process beside this one (the simulation beside the
+verification).
+
+The oracle is the same call made in this process: the forked one must give the same value to
+the last bit, and every way the child can fail must end in the in-process value or exception.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+
+import numpy as np
+import pytest
+from conftest import hand_plan
+
+from planner import forked
+from planner.dynamics import PathDynamics
+from planner.errors import SolverError
+from planner.robot import Robot
+from planner.simulate import ready_to_simulate, simulate
+from planner.solve import PlanOptions, plan
+
+needs_fork = pytest.mark.skipif(not forked.can_fork(), reason="cannot fork here")
+
+
+@pytest.fixture(scope="module")
+def slow_plan(scara: Robot, scara_dyn: PathDynamics):
+    return hand_plan(scara, scara_dyn, 8.3)
+
+
+@needs_fork
+def test_the_forked_simulation_is_the_in_process_one(slow_plan) -> None:
+    ready_to_simulate(slow_plan.robot)
+    job = forked.ForkedCall(simulate, slow_plan)
+    assert job.forked
+    there, here = job.result(), simulate(slow_plan)
+    for name in ("t", "q", "qd", "current", "tool"):
+        np.testing.assert_array_equal(getattr(there, name), getattr(here, name))
+    assert (there.method, there.nfev) == (here.method, here.nfev)
+
+
+def test_without_fork_it_runs_here() -> None:
+    job = forked.ForkedCall(os.getpid, fork=False)
+    assert not job.forked
+    assert job.result() == os.getpid()
+
+
+@needs_fork
+def test_the_call_runs_in_another_process() -> None:
+    job = forked.ForkedCall(os.getpid)
+    assert job.forked and job.result() != os.getpid()
+
+
+@needs_fork
+def test_closing_stops_the_child() -> None:
+    job = forked.ForkedCall(threading.Event().wait, 60.0)
+    proc = job._proc
+    job.close()
+    assert not proc.is_alive()
+    job.close()  # twice is harmless
+
+
+@needs_fork
+def test_a_child_that_dies_is_run_again_here(caplog: pytest.LogCaptureFixture) -> None:
+    parent = os.getpid()
+
+    def dies_in_the_child() -> int:
+        if os.getpid() != parent:
+            os._exit(3)
+        return 7
+
+    assert forked.ForkedCall(dies_in_the_child).result() == 7
+    assert "ended without a result" in caplog.text
+
+
+@needs_fork
+def test_an_error_in_the_child_is_raised_here_with_its_own_type() -> None:
+    parent = os.getpid()
+
+    def fails() -> None:
+        where = "child" if os.getpid() != parent else "parent"
+        raise SolverError(f"failed in the {where}")
+
+    with pytest.raises(SolverError, match="failed in the parent"):
+        forked.ForkedCall(fails).result()
+
+
+def test_no_fork_beside_another_thread() -> None:
+    stop = threading.Event()
+    worker = threading.Thread(target=stop.wait)
+    worker.start()
+    try:
+        assert not forked.can_fork()
+    finally:
+        stop.set()
+        worker.join()
+
+
+@needs_fork
+def test_plan_attaches_the_forked_simulation(scara: Robot, scara_path, scara_dyn) -> None:
+    p = plan(scara, scara_path, PlanOptions(), dynamics=scara_dyn)
+    assert p.simulation is not None and p.simulation_error is None
+    np.testing.assert_array_equal(p.simulation.q, simulate(p).q)
