@@ -1,19 +1,21 @@
 """Issue 6: open-loop forward simulation of a plan (planner.simulate).
 
-The simulation integrates Pinocchio's dynamics, the friction and contact models and the motor
+The simulation integrates the arm's dynamics, the friction and contact models and the motor
 circuits under the plan's voltages; the plan comes from the path tables. Agreement between the
-two is the test.
+two is the test. Its default integrates planner.arm_ode's compiled ODE (a Newton-Euler
+expression, checked here against ArmModel, i.e. Pinocchio's ABA, and its Jacobian) with
+CVODES; ``method="Radau"`` integrates ArmModel itself, and the two integrations agree.
 
 Deviation bound: 1e-6 rad per joint and 1e-6 m at the tool, with rtol = 1e-8, atol = 1e-10
-(PRECISE). simulate()'s defaults (rtol 1e-6, atol 1e-9, what plan() runs) keep the same bound
-with less margin (the integrator's error about 20 times larger): test_default_tolerances.
-What remains between plan and simulation is (i) the integrator's error, which the tolerances
-keep near 1e-9 rad (measured on the 30 s plan: 1.2e-9 rad at rtol 1e-8, 2.7e-11 rad at 1e-10;
-it shrinks with the tolerance, so it is integration error, not a model mismatch); (ii) the
-piecewise-cubic splines of the voltage, sampled at 1 kHz and denser where friction turns
-(without that refinement the optimised plan drifted by 5e-7 rad; with it 3.6e-10 rad);
-(iii) the cubic B-spline interpolation of the path tables on 2001 nodes (relative error
-~h⁴ ≈ 1e-11). None of these is amplified: under voltage drive the back-EMF is a strong
+(PRECISE). simulate()'s defaults (rtol 1e-10, atol 1e-12, what plan() runs) hold it with more
+margin, and a looser run (rtol 1e-6) shows the integrator's error growing with the tolerance:
+test_default_tolerances. What remains between plan and simulation is (i) the integrator's
+error, which the tolerances keep near 1e-9 rad (measured on the 30 s plan: 1.2e-9 rad at rtol
+1e-8, 2.7e-11 rad at 1e-10; it shrinks with the tolerance, so it is integration error, not a
+model mismatch); (ii) the piecewise-cubic splines of the voltage, sampled at 1 kHz and denser
+where friction turns (without that refinement the optimised plan drifted by 5e-7 rad; with it
+3.6e-10 rad); (iii) the cubic B-spline interpolation of the path tables on 2001 nodes (relative
+error ~h⁴ ≈ 1e-11). None of these is amplified: under voltage drive the back-EMF is a strong
 viscous damper (N² K_m K_b / R ≈ 55 N m s/rad at the shoulder, 1.1 at the elbow), so velocity
 errors decay within a fraction of a second and position errors only accumulate linearly.
 
