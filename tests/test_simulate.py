@@ -6,23 +6,23 @@ two is the test. Its default integrates planner.arm_ode's compiled ODE (a Newton
 expression, checked here against ArmModel, i.e. Pinocchio's ABA, and its Jacobian) with
 CVODES; ``method="Radau"`` integrates ArmModel itself, and the two integrations agree.
 
-Deviation bound: 1e-6 rad per joint and 1e-6 m at the tool, with rtol = 1e-8, atol = 1e-10
-(PRECISE). simulate()'s defaults (rtol 1e-10, atol 1e-12, what plan() runs) hold it with more
-margin, and a looser run (rtol 1e-6) shows the integrator's error growing with the tolerance:
-test_default_tolerances. What remains between plan and simulation is (i) the integrator's
-error, which the tolerances keep near 1e-9 rad (measured on the 30 s plan: 1.2e-9 rad at rtol
-1e-8, 2.7e-11 rad at 1e-10; it shrinks with the tolerance, so it is integration error, not a
-model mismatch); (ii) the piecewise-cubic splines of the voltage, sampled at 1 kHz and denser
-where friction turns (without that refinement the optimised plan drifted by 5e-7 rad; with it
-3.6e-10 rad); (iii) the cubic B-spline interpolation of the path tables on 2001 nodes (relative
-error ~h⁴ ≈ 1e-11). None of these is amplified: under voltage drive the back-EMF is a strong
-viscous damper (N² K_m K_b / R ≈ 55 N m s/rad at the shoulder, 1.1 at the elbow), so velocity
-errors decay within a fraction of a second and position errors only accumulate linearly.
+Deviation bound: 1e-6 rad per joint and 1e-6 m at the tool, with rtol = 1e-10, atol = 1e-12
+(PRECISE, simulate()'s defaults, what plan() runs); a looser run (rtol 1e-6) shows the
+integrator's error growing with the tolerance: test_default_tolerances. What remains between
+plan and simulation is (i) the integrator's error, which the tolerances keep near 1e-9 rad
+(measured with CVODES on the 30 s plan: 5.1e-10 rad at rtol 1e-10, 9.4e-12 rad at 1e-12; it
+shrinks with the tolerance, so it is integration error, not a model mismatch); (ii) the
+piecewise-cubic splines of the voltage, sampled at 1 kHz and denser where friction turns
+(without that refinement the optimised plan drifts by 5.9e-7 rad; with it 8.9e-10 rad); (iii)
+the cubic B-spline interpolation of the path tables on 2001 nodes (relative error ~h⁴ ≈ 1e-11).
+None of these is amplified: under voltage drive the back-EMF is a strong viscous damper (N² K_m
+K_b / R ≈ 55 N m s/rad at the shoulder, 1.1 at the elbow), so velocity errors decay within a
+fraction of a second and position errors only accumulate linearly.
 
 The same accumulation makes the test sharp: a constant torque mismatch δτ drifts the elbow by
 about δτ t_f / 1.1 rad, so 1e-6 rad over 30 s flags any inconsistency above ~4e-8 N m (dropping
 the pen's 0.02 N contact friction drifts it by 0.1 rad; 0.1 % too much voltage by > 1e-3 rad).
-The bound leaves a factor of ~500 over the measured deviations for platform differences.
+The bound leaves a factor of ~1000 over the measured deviations for platform differences.
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ from planner.robot import Robot, load_robot
 from planner.simulate import ArmModel, LapackRadau, PiecewiseCubic, SimulationResult, simulate
 
 JOINT_BOUND = 1e-6  # rad, see the module docstring
-PRECISE = {"rtol": 1e-8, "atol": 1e-10}  # the tolerances the module docstring's figures use
+PRECISE = {"rtol": 1e-10, "atol": 1e-12}  # the tolerances the module docstring's figures use
 TOOL_BOUND = 1e-6  # m
 
 
@@ -170,8 +170,8 @@ def test_unknown_method_is_rejected(scara: Robot, scara_dyn: PathDynamics) -> No
 
 @pytest.mark.slow
 def test_optimised_plan_is_followed_open_loop() -> None:
-    # planner.solve's plan rides its voltage, current and speed limits (t_f = 2.755 s);
-    # measured deviation 3.6e-10 rad, 7e-11 m.
+    # planner.solve's plan rides its voltage, current and speed limits;
+    # measured deviation 8.9e-10 rad, 5.3e-10 m.
     res = simulate(optimised_scara_plan(), **PRECISE)
     check_close(res)
     assert res.max_current_deviation < 1e-5 * np.abs(res.current_plan).max()
