@@ -34,28 +34,23 @@ def functions(model: pin.Model) -> tuple[ca.Function, ca.Function]:
 
 
 @pytest.mark.parametrize(("name", "model"), CASES, ids=[c[0] for c in CASES])
-def test_inverse_dynamics_is_pinocchios_rnea(name: str, model: pin.Model) -> None:
-    rnea, _ = functions(model)
+def test_dynamics_are_pinocchios(name: str, model: pin.Model) -> None:
+    # τ against rnea; M and the bias against crba and nle; the forward dynamics they give
+    # against aba, at the same random states.
+    rnea, mass = functions(model)
     data = model.createData()
     qs, vs, accs = random_states(model, 10, seed=4)
     for q, v, a in zip(qs, vs, accs, strict=True):
         ref = pin.rnea(model, data, q, v, a)
         got = np.array(rnea(q, v, a)).ravel()
         np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * max(1.0, np.abs(ref).max()))
-
-
-@pytest.mark.parametrize(("name", "model"), CASES, ids=[c[0] for c in CASES])
-def test_mass_matrix_and_forward_dynamics_are_pinocchios(name: str, model: pin.Model) -> None:
-    _, mass = functions(model)
-    data = model.createData()
-    qs, vs, taus = random_states(model, 10, seed=5)
-    for q, v, tau in zip(qs, vs, taus, strict=True):
         M, bias = (np.array(x) for x in mass(q, v))
         M_ref = pin.crba(model, data, q)
         M_ref = np.triu(M_ref) + np.triu(M_ref, 1).T
         np.testing.assert_allclose(M, M_ref, rtol=0, atol=1e-12 * np.abs(M_ref).max())
         np.testing.assert_allclose(bias.ravel(), pin.nle(model, data, q, v), rtol=0,
                                    atol=1e-12 * max(1.0, np.abs(bias).max()))
+        tau = a  # any torque, N m
         qdd = np.linalg.solve(M, tau - bias.ravel())
         ref = pin.aba(model, data, q, v, tau)
         np.testing.assert_allclose(qdd, ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())

@@ -231,6 +231,18 @@ def driven_slider(scara: Robot) -> Robot:
     return dataclasses.replace(slider, joints=[rail], contact=Contact(0.2, 0.1, 1e-3))
 
 
+def case_robot(case: str, scara: Robot, ur5: Robot) -> Robot:
+    """The robot of a right-hand-side test case (the SCARA, its variants, the UR5's, the Panda)."""
+    builders = {
+        "scara": lambda: scara,
+        "mixed_scara": lambda: mixed_scara(scara),
+        "mixed_ur5": lambda: mixed_ur5(ur5, scara),
+        "driven_slider": lambda: driven_slider(scara),
+        "panda": lambda: load_robot(ROOT / "robots" / "panda.yaml"),
+    }
+    return builders[case]()
+
+
 def fd_jacobian(f: Any, y: np.ndarray, h: np.ndarray) -> np.ndarray:
     """6th-order central differences of f at y, column j with step h[j]."""
     columns = []
@@ -269,13 +281,7 @@ def test_exact_jacobian_matches_finite_differences(case: str, scara: Robot, ur5:
     # truncation is then far below 1e-8 relative, and its rounding (≈ 1e-16 |f| / h) is what
     # the absolute floor, 1e-7 of each row's largest entry, allows for. Dropping any one term
     # of the chain rule (the contact's H, say) breaks the check.
-    builders = {
-        "scara": lambda: scara,
-        "mixed_scara": lambda: mixed_scara(scara),
-        "mixed_ur5": lambda: mixed_ur5(ur5, scara),
-        "driven_slider": lambda: driven_slider(scara),
-    }
-    robot = builders[case]()
+    robot = case_robot(case, scara, ur5)
     rng = np.random.default_rng(6)
     u0 = rng.uniform(-20.0, 20.0, robot.nq)  # V
     t0 = rng.uniform(-2.0, 2.0, robot.nq)  # N m, for joints without a drive
@@ -295,14 +301,7 @@ def test_compiled_ode_is_the_arm_model(case: str, scara: Robot, ur5: Robot) -> N
     # planner.arm_ode's ODE (CasADi Newton-Euler, chain Jacobian) against ArmModel (Pinocchio):
     # the right-hand side and its written-out Jacobian in y against ArmModel.jac, and its
     # Jacobian in the inputs U and T_c against central differences of ArmModel.rhs.
-    builders = {
-        "scara": lambda: scara,
-        "mixed_scara": lambda: mixed_scara(scara),
-        "mixed_ur5": lambda: mixed_ur5(ur5, scara),
-        "driven_slider": lambda: driven_slider(scara),
-        "panda": lambda: load_robot(ROOT / "robots" / "panda.yaml"),
-    }
-    robot = builders[case]()
+    robot = case_robot(case, scara, ur5)
     rng = np.random.default_rng(8)
     n = robot.nq
     inputs = {"U": rng.uniform(-20.0, 20.0, n), "T": rng.uniform(-2.0, 2.0, n)}
