@@ -612,7 +612,10 @@ def build_problem(
     lbx, ubx = _variable_bounds(timing, scales, K_lifted, R, t_f_bounds,
                                 _rms_bound(backoff, rms_tighten, R))
     lbg, ubg = rows.bounds()
-    opts: dict[str, Any] = {"print_time": False, "ipopt": dict(IPOPT_DEFAULTS)}
+    # No gradient of the Lagrangian nor parameter multipliers from CasADi's side: IPOPT gives
+    # the multipliers, and building those functions is a tenth of the build.
+    opts: dict[str, Any] = {"print_time": False, "ipopt": dict(IPOPT_DEFAULTS),
+                            "no_nlp_grad": True, "calc_lam_p": False}
     if ipopt:
         opts["ipopt"].update(ipopt)
     reporter = None

@@ -452,8 +452,13 @@ def _solve_rows(
         ) from exc
     args: dict[str, Any] = {"x0": problem.initial_point(x0, t_f0)}
     if duals is not None:
-        args.update(x0=duals.w, lam_g0=problem.duals_from(duals.problem, duals.lam_g),
-                    lam_x0=duals.lam_x)
+        # The old solution in this problem's scaling (its t_f scale is this start's t_f, not
+        # the old problem's), and its multipliers with it: the objective t_f / t_ref scales
+        # them by the ratio of the two t_ref.
+        ratio = duals.problem.scales.t_f / problem.scales.t_f
+        args.update(x0=problem.initial_point(duals.x, duals.t_f),
+                    lam_g0=ratio * problem.duals_from(duals.problem, duals.lam_g),
+                    lam_x0=ratio * duals.lam_x)
     start = time.perf_counter()
     try:
         sol = problem.solver(

@@ -428,3 +428,25 @@ def test_peak_tightening_sums_the_excess_that_keeps_coming_back() -> None:
         assert applied == pytest.approx(total, rel=1e-12)
     assert _acceleration(1.0, 1.0) == _acceleration(5.0, 1.0) == 1.0  # not shrinking: none
     assert _acceleration(0.9, 1.0) == pytest.approx(4.0)  # slow contraction: capped
+
+
+def test_a_dual_warm_start_starts_at_the_old_solution(scara_dyn):
+    # The re-solve with other bounds starts from the old solution's primal-dual point; its
+    # problem scales t_f by its own start, so the old unknowns are carried over in physical
+    # units (the first iterate IPOPT reports is the old t_f), not as the old scaled vector.
+    from planner.solve import _solve, bspline_samples, initial_time
+    from planner.timing import BSplineTiming
+
+    timing = BSplineTiming(scara_dyn.gamma_end, 16, 5)
+    x0 = timing.initial_guess()
+    t_f0 = initial_time(scara_dyn, timing, x0)
+    tau = bspline_samples(timing, 4)
+    opts = PlanOptions()
+    first = _solve(scara_dyn, timing, tau, x0, t_f0, opts, None)
+    assert first.problem.scales.t_f == pytest.approx(t_f0)  # far from its optimum
+    reports = []
+    again = _solve(scara_dyn, timing, tau, first.x, first.t_f, opts,
+                   lambda stage, info: reports.append(info), backoff=1e-4, duals=first)
+    assert again.problem.scales.t_f == pytest.approx(first.t_f)
+    assert reports[0]["t_f"] == pytest.approx(first.t_f, rel=1e-12)
+    assert again.t_f > first.t_f  # the tighter bounds cost time
