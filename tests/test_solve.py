@@ -364,18 +364,24 @@ def test_a_plan_failing_verification_gives_way_to_a_slower_verified_one(
 # --- screened limit rows ----------------------------------------------------------------------
 
 
+def slowed_start(dyn):
+    """A 16-point degree-5 family, its initial guess slowed until feasible, and its samples."""
+    from planner.solve import bspline_samples, initial_time
+    from planner.timing import BSplineTiming
+
+    timing = BSplineTiming(dyn.gamma_end, 16, 5)
+    x0 = timing.initial_guess()
+    return timing, x0, initial_time(dyn, timing, x0), bspline_samples(timing, 4)
+
+
 def test_a_screened_solve_meets_every_limit_and_matches_the_full_one(scara_dyn):
     # From the slowed start almost every row is far from its bound and is screened out, while
     # the optimum rides several limits: the screened solve must find and add the rows it
     # exceeds, and end where imposing every row ends.
     from planner.limits import pointwise_limits
-    from planner.solve import SCREEN, _near_bounds, _solve, bspline_samples, initial_time
-    from planner.timing import BSplineTiming
+    from planner.solve import SCREEN, _near_bounds, _solve
 
-    timing = BSplineTiming(scara_dyn.gamma_end, 16, 5)
-    x0 = timing.initial_guess()
-    t_f0 = initial_time(scara_dyn, timing, x0)
-    tau = bspline_samples(timing, 4)
+    timing, x0, t_f0, tau = slowed_start(scara_dyn)
     opts = PlanOptions()
     full = _solve(scara_dyn, timing, tau, x0, t_f0, opts, None)
     screened = _solve(scara_dyn, timing, tau, x0, t_f0, opts, None, screen=True)
@@ -434,13 +440,9 @@ def test_a_dual_warm_start_starts_at_the_old_solution(scara_dyn):
     # The re-solve with other bounds starts from the old solution's primal-dual point; its
     # problem scales t_f by its own start, so the old unknowns are carried over in physical
     # units (the first iterate IPOPT reports is the old t_f), not as the old scaled vector.
-    from planner.solve import _solve, bspline_samples, initial_time
-    from planner.timing import BSplineTiming
+    from planner.solve import _solve
 
-    timing = BSplineTiming(scara_dyn.gamma_end, 16, 5)
-    x0 = timing.initial_guess()
-    t_f0 = initial_time(scara_dyn, timing, x0)
-    tau = bspline_samples(timing, 4)
+    timing, x0, t_f0, tau = slowed_start(scara_dyn)
     opts = PlanOptions()
     first = _solve(scara_dyn, timing, tau, x0, t_f0, opts, None)
     assert first.problem.scales.t_f == pytest.approx(t_f0)  # far from its optimum
