@@ -42,7 +42,10 @@ def _child(fn: Callable[..., Any], args: tuple[Any, ...], conn: Any) -> None:
         message: tuple[str, Any] = ("ok", fn(*args))
     except Exception as exc:  # the parent calls again and raises it with its traceback
         message = ("failed", f"{type(exc).__name__}: {exc}")
-    conn.send(message)
+    try:
+        conn.send(message)
+    except Exception as exc:  # a value that does not pickle: the parent calls again
+        conn.send(("failed", f"its value does not pickle ({type(exc).__name__}: {exc})"))
     conn.close()
 
 

@@ -102,3 +102,15 @@ def test_plan_attaches_the_forked_simulation(scara: Robot, scara_path, scara_dyn
     p = plan(scara, scara_path, PlanOptions(), dynamics=scara_dyn)
     assert p.simulation is not None and p.simulation_error is None
     np.testing.assert_array_equal(p.simulation.q, simulate(p).q)
+
+
+@needs_fork
+def test_a_value_that_does_not_pickle_is_computed_here(caplog: pytest.LogCaptureFixture) -> None:
+    parent = os.getpid()
+
+    def unpicklable():
+        return (lambda: parent) if os.getpid() != parent else "here"
+
+    caplog.set_level("INFO", logger="planner.forked")
+    assert forked.ForkedCall(unpicklable).result() == "here"
+    assert "does not pickle" in caplog.text
