@@ -22,6 +22,7 @@ A model with joints rigid_body cannot write, or with contact and no chain, has n
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import time
 from dataclasses import dataclass
@@ -31,7 +32,7 @@ import casadi as ca
 import numpy as np
 
 from planner import codegen
-from planner.chain import chain_of
+from planner.chain import chain_of, joint_axis
 from planner.errors import SolverError
 from planner.rigid_body import mass_matrix_and_bias
 
@@ -111,14 +112,40 @@ def build_ode(arm: Any) -> ArmOde | None:
     return ArmOde(int(y.numel()), rhs, jac)
 
 
-#: ODEs kept (the robots they were built for are kept alive with them).
+#: ODEs kept, by the digest of what they were built from.
 ODES_KEPT = 8
-_ODES: dict[int, tuple[Any, ArmOde | None]] = {}
+_ODES: dict[str, tuple[Any, ArmOde | None]] = {}
+
+
+def ode_key(arm: Any) -> str:
+    """A digest of everything :func:`build_ode` writes into the ODE as constants.
+
+    The Robot is a mutable dataclass: a drive, friction or contact value changed in place, or
+    a link's inertia, gives another ODE, never the one built before.
+    """
+    model = arm.model
+    parts = [np.asarray(a, dtype=float) for a in (
+        arm._B, arm._kc, arm._inv_eps, arm._G, arm._P, arm._A, arm._inv_l, arm.states,
+        [arm._force, arm._eps_v2, arm.fid], model.armature, model.gravity.vector)]
+    for i in range(1, model.njoints):
+        joint = model.joints[i]
+        axis = joint_axis(joint)
+        parts += [model.jointPlacements[i].homogeneous, model.inertias[i].toDynamicParameters(),
+                  np.array([model.parents[i], joint.idx_q, joint.idx_v], dtype=float),
+                  np.zeros(0) if axis is None else axis[1]]
+        parts.append(np.frombuffer(joint.shortname().encode(), dtype=np.uint8).astype(float))
+    frame = model.frames[arm.fid]
+    parts += [frame.placement.homogeneous, np.array([frame.parentJoint], dtype=float)]
+    digest = hashlib.sha256()
+    for part in parts:
+        digest.update(np.ascontiguousarray(part, dtype=float).tobytes())
+        digest.update(b"|")
+    return digest.hexdigest()
 
 
 def ode_for(arm: Any) -> ArmOde | None:
-    """:func:`build_ode` once per robot, its compilation started (None: not supported)."""
-    key = id(arm.robot)
+    """:func:`build_ode` once per digest (:func:`ode_key`), compiling (None: not supported)."""
+    key = ode_key(arm)
     if key not in _ODES:
         if len(_ODES) >= ODES_KEPT:
             _ODES.pop(next(iter(_ODES)))

@@ -34,10 +34,18 @@ def can_fork() -> bool:
             and (os.cpu_count() or 1) > 1)
 
 
-def _child(fn: Callable[..., Any], args: tuple[Any, ...], conn: Any) -> None:
+#: Signals held back while forking, so that the child never runs the parent's handlers.
+_HELD = {signal.SIGINT, signal.SIGTERM}
+
+
+def _child(fn: Callable[..., Any], args: tuple[Any, ...], conn: Any, parent_end: Any) -> None:
     """In the forked process: call, and send ("ok", value) or ("failed", why) back."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _HELD)
+    # The parent's end of the pipe, inherited: closed, so that a parent that goes away
+    # breaks the pipe instead of leaving this process blocked on a full one.
+    parent_end.close()
     try:
         message: tuple[str, Any] = ("ok", fn(*args))
     except Exception as exc:  # the parent calls again and raises it with its traceback
@@ -69,7 +77,9 @@ class ForkedCall:
             return
         ctx = multiprocessing.get_context("fork")
         receive, send = ctx.Pipe(duplex=False)
-        proc = ctx.Process(target=_child, args=(fn, args, send), daemon=True, name=name)
+        proc = ctx.Process(target=_child, args=(fn, args, send, receive), daemon=True,
+                           name=name)
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
         try:
             proc.start()
         except OSError as exc:
@@ -78,6 +88,7 @@ class ForkedCall:
         else:
             self._proc, self._conn, self.forked = proc, receive, True
         finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
             send.close()
 
     def result(self) -> Any:

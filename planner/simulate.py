@@ -29,8 +29,9 @@ given the exact Jacobian. U(t) is sampled from the plan on a fine grid and inter
 cubic splines, one per interval between the timing's knots (U is only C¹ across a degree-5
 B-spline's knots), sampled up to 20 times denser where a joint's Coulomb friction turns
 (|q̇| < 5 ε: tanh(q̇/ε) switches within ~ε/|q̈|, milliseconds in a fast plan, and the
-voltage's R I term with it). The default tolerances (rtol 1e-10) keep the integration error
-well below the deviations that remain from the tables and the voltage's interpolation.
+voltage's R I term with it). CVODES's default tolerances (rtol 1e-10, TOLERANCES) keep the
+integration error well below the deviations that remain from the tables and the voltage's
+interpolation.
 
 Open loop, nothing pulls the arm back to the plan: velocity errors decay (the back-EMF acts as
 a strong viscous damper, N² K_m K_b / R, under voltage drive) but position errors integrate and
@@ -68,6 +69,11 @@ LOCAL = pin.ReferenceFrame.LOCAL
 #: Integrators: SUNDIALS' CVODES on the compiled ODE (planner.arm_ode), or scipy's stiff
 #: solve_ivp methods on ArmModel (Pinocchio's ABA, one Python call per evaluation).
 METHODS = ("cvodes", "Radau", "BDF", "LSODA")
+#: Default (rtol, atol) per method: CVODES on compiled code affords a tight check; the
+#: solve_ivp methods call Python per evaluation, and keep the integration error of the
+#: plan's deviation near 1e-8 rad at 1e-6.
+TOLERANCES = {"cvodes": (1e-10, 1e-12), "Radau": (1e-6, 1e-9), "BDF": (1e-6, 1e-9),
+              "LSODA": (1e-6, 1e-9)}
 
 _LAPACK: dict[tuple[str, np.dtype], Any] = {}
 
@@ -644,8 +650,8 @@ def _no_signal(t: Any) -> np.ndarray:
 
 def simulate(
     plan: Plan,
-    rtol: float = 1e-10,
-    atol: float = 1e-12,
+    rtol: float | None = None,
+    atol: float | None = None,
     method: str = "cvodes",
     rate: float = 200.0,
     voltage_rate: float = 1000.0,
@@ -655,8 +661,9 @@ def simulate(
 
     Args:
         plan: A planner.result.Plan (t_f, robot, sample_at).
-        rtol: Relative tolerance of the integrator.
-        atol: Absolute tolerance (rad, rad/s and A alike).
+        rtol: Relative tolerance of the integrator (default: TOLERANCES of the method that
+            runs).
+        atol: Absolute tolerance (rad, rad/s and A alike; default likewise).
         method: ``cvodes`` (default: the compiled ODE of planner.arm_ode; a robot it cannot
             write is integrated with Radau instead), or a stiff solve_ivp method on ArmModel:
             ``Radau``, ``BDF`` or ``LSODA``.
@@ -689,6 +696,8 @@ def simulate(
         log.info("simulation: no compiled ODE for %s's joints; integrating with Radau",
                  robot.name)
         method = "Radau"
+    rtol = TOLERANCES[method][0] if rtol is None else rtol
+    atol = TOLERANCES[method][1] if atol is None else atol
     if ode is not None:
         torque = tau_spline.bernstein() if arm.free.size else None
         y, stats = arm_ode.integrate(ode, u_spline.bernstein(), torque, y0, t_out, rtol, atol)

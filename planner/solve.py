@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 import itertools
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -22,7 +23,7 @@ from planner import joint_paths
 from planner.chain import chain_of
 from planner.dynamics import PathDynamics, build_path_dynamics
 from planner.errors import ConfigError, InfeasibleError, PlannerError, SolverError
-from planner.forked import ForkedCall
+from planner.forked import ForkedCall, can_fork
 from planner.golden import golden_maxima
 from planner.joint_paths import JointSpacePath
 from planner.kinematics import IKOptions, solve_joint_path
@@ -454,11 +455,13 @@ def _solve_rows(
     if duals is not None:
         # The old solution in this problem's scaling (its t_f scale is this start's t_f, not
         # the old problem's), and its multipliers with it: the objective t_f / t_ref scales
-        # them by the ratio of the two t_ref.
+        # them by the ratio of the two t_ref, but for the bound multiplier of t̂_f itself.
         ratio = duals.problem.scales.t_f / problem.scales.t_f
+        lam_x = ratio * duals.lam_x
+        lam_x[problem.n_params] = duals.lam_x[problem.n_params]  # ∂f/∂t̂_f = 1 in both
         args.update(x0=problem.initial_point(duals.x, duals.t_f),
                     lam_g0=ratio * problem.duals_from(duals.problem, duals.lam_g),
-                    lam_x0=ratio * duals.lam_x)
+                    lam_x0=lam_x)
     start = time.perf_counter()
     try:
         sol = problem.solver(
@@ -502,8 +505,9 @@ def _solve_rows(
 SCREEN = 0.5
 
 
-#: Slow-downs tried by :func:`feasible_start`, and the share of its bound a limit may reach.
-FEASIBLE_STEPS, FEASIBLE_SHARE = 20, 1.0 - 1e-7
+#: Slow-downs tried by :func:`feasible_start`, the share of its bound a limit may reach, and
+#: the smallest rate (−d log excess / d log t_f) at which slowing down is worth going on.
+FEASIBLE_STEPS, FEASIBLE_SHARE, MIN_POWER = 20, 1.0 - 1e-7, 0.2
 
 
 def feasible_start(probe: SampledLimits, x: np.ndarray, t_f: float,
@@ -514,17 +518,26 @@ def feasible_start(probe: SampledLimits, x: np.ndarray, t_f: float,
     new samples between the old ones (by up to a few percent where it rides them). From an
     infeasible start IPOPT first restores feasibility, and its barrier walks the iterate far
     from the optimum; a start slowed down just enough lets the barrier start small instead.
-    Each step stretches t_f by half the largest excess (exact for a limit on q̈, which scales
-    as 1/t_f², too little for a speed limit, hence the steps); a start that no step makes
-    feasible (a static excess) is left to IPOPT.
+    A limit that scales as t_f^(−p) (p = 1 for a speed, 2 for a torque or an acceleration,
+    3 for a jerk) is met after stretching t_f by (excess)^(1/p): the first step takes p = 2,
+    the next ones the power the last step showed, so a pure power law is met in one or two
+    steps. A start that slowing down does not make feasible (an excess that does not shrink
+    with t_f, such as a static one) is left to IPOPT as it was: the given t_f.
     """
+    start, last = t_f, None
     for _ in range(FEASIBLE_STEPS):
         lim, _ = probe.at(x, t_f, probe.tau)
         worst = float(np.max(np.abs(lim) / bound, initial=0.0))
         if worst <= FEASIBLE_SHARE:
+            return t_f
+        if not np.isfinite(worst) or (last is not None and worst >= last[1]):
             break
-        t_f *= 1.0 + 0.5 * (worst - FEASIBLE_SHARE)
-    return t_f
+        power = 2.0 if last is None else math.log(last[1] / worst) / math.log(t_f / last[0])
+        if not power > MIN_POWER:  # mostly static: slowing down further barely helps
+            break
+        last = (t_f, worst)
+        t_f *= (worst / FEASIBLE_SHARE) ** (1.0 / power) * (1.0 + 1e-9)
+    return start
 
 
 def _near_bounds(probe: SampledLimits, x: np.ndarray, t_f: float) -> tuple[np.ndarray, ...]:
@@ -1088,31 +1101,28 @@ def _verified_plan(
     log.info("plan: t_f = %.6g s (%s), active: %s", result.t_f, opts.method,
              ", ".join(result.active_limits) or "none")
     job = None
-    if opts.simulate and opts.verify:
+    if opts.simulate and opts.verify and can_fork():
         from planner.simulate import ready_to_simulate, simulate
 
         ready_to_simulate(robot)  # the child must find the simulation's ODE compiled
         job = ForkedCall(simulate, result, name="simulation")  # beside the verification
-    if opts.verify:
-        from planner.verify import verify
+    try:
+        if opts.verify:
+            from planner.verify import verify
 
-        try:
             result.verification = verify(result)
-        except BaseException:
-            if job is not None:
-                job.close()
-            raise
-        if progress:
-            progress("verify", {"ok": result.verification.ok})
-        if not result.verification.ok:
-            if job is not None:
-                job.close()
-            return SolverError(
-                f"plan fails the independent verification: {result.verification.summary()}",
-                status="verification failed",
-            )
-    if job is not None:
-        attach_simulation(result, progress, job)
+            if progress:
+                progress("verify", {"ok": result.verification.ok})
+            if not result.verification.ok:
+                return SolverError(
+                    f"plan fails the independent verification: "
+                    f"{result.verification.summary()}", status="verification failed",
+                )
+        if job is not None:
+            attach_simulation(result, progress, job)
+    finally:
+        if job is not None:
+            job.close()  # a candidate that failed, or an error: its simulation is dropped
     return result
 
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from conftest import hand_plan
 
-from planner import forked
+from planner import forked, solve
 from planner.dynamics import PathDynamics
 from planner.errors import SolverError
 from planner.robot import Robot
@@ -98,8 +98,20 @@ def test_no_fork_beside_another_thread() -> None:
 
 
 @needs_fork
-def test_plan_attaches_the_forked_simulation(scara: Robot, scara_path, scara_dyn) -> None:
+def test_plan_attaches_the_forked_simulation(
+    scara: Robot, scara_path, scara_dyn, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    jobs = []
+
+    class Recorded(forked.ForkedCall):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            jobs.append(self)
+
+    monkeypatch.setattr(solve, "ForkedCall", Recorded)
     p = plan(scara, scara_path, PlanOptions(), dynamics=scara_dyn)
+    assert [job.forked for job in jobs] == [True]  # the simulation came from the child
+    assert jobs[0]._proc is None  # collected and closed
     assert p.simulation is not None and p.simulation_error is None
     np.testing.assert_array_equal(p.simulation.q, simulate(p).q)
 

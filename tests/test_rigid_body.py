@@ -64,3 +64,41 @@ def test_an_unknown_joint_gives_no_expression() -> None:
     assert not supported(model)
     assert inverse_dynamics(model, q, v, a) is None
     assert mass_matrix_and_bias(model, q, v) is None
+
+
+def random_tree(seed: int) -> pin.Model:
+    """Seven joints of every kind the expression knows, each on a random earlier body (a tree,
+    not a chain), random placements, inertias and rotor inertias, and a gravity with an angular
+    part (a spatial acceleration of the base in general)."""
+    rng = np.random.default_rng(seed)
+    model = pin.Model()
+
+    def unit() -> np.ndarray:
+        v = rng.normal(size=3)
+        return v / np.linalg.norm(v)
+
+    kinds = [lambda: pin.JointModelRX(), lambda: pin.JointModelRY(), lambda: pin.JointModelRZ(),
+             lambda: pin.JointModelPX(), lambda: pin.JointModelPY(), lambda: pin.JointModelPZ(),
+             lambda: pin.JointModelRevoluteUnaligned(unit()),
+             lambda: pin.JointModelPrismaticUnaligned(unit())]
+    for i in range(7):
+        parent = int(rng.integers(0, i + 1))  # the world or any joint added before
+        placement = pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3) * 0.3)
+        jid = model.addJoint(parent, kinds[int(rng.integers(len(kinds)))](), placement, f"j{i}")
+        model.appendBodyToJoint(jid, pin.Inertia.Random(), pin.SE3.Identity())
+    model.armature = rng.uniform(0.0, 0.3, model.nv)
+    model.gravity = pin.Motion(np.concatenate([rng.normal(size=3) * 5, rng.normal(size=3)]))
+    return model
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_tree_with_angular_gravity_is_pinocchios(seed: int) -> None:
+    model = random_tree(seed)
+    assert any(model.parents[i] != i - 1 for i in range(1, model.njoints))
+    rnea, _ = functions(model)
+    data = model.createData()
+    qs, vs, accs = random_states(model, 10, seed=seed)
+    for q, v, a in zip(qs, vs, accs, strict=True):
+        ref = pin.rnea(model, data, q, v, a)
+        np.testing.assert_allclose(np.array(rnea(q, v, a)).ravel(), ref, rtol=0,
+                                   atol=1e-12 * max(1.0, np.abs(ref).max()))

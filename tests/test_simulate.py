@@ -136,8 +136,23 @@ def test_a_robot_without_an_ode_is_integrated_with_radau(
 ) -> None:
     monkeypatch.setattr(arm_ode, "ode_for", lambda arm: None)
     res = simulate(hand_plan(scara, scara_dyn, 8.3))
-    assert res.method == "Radau"
+    assert (res.method, res.rtol, res.atol) == ("Radau", 1e-6, 1e-9)  # Radau's defaults
     check_close(res)
+
+
+def test_a_robot_changed_in_place_gets_its_own_ode(scara: Robot) -> None:
+    # Robot is a mutable dataclass: the ODE is cached by what it is built from, not by the
+    # robot object, so a drive, friction or contact value changed in place is simulated.
+    robot = dataclasses.replace(scara)
+    u, tc = np.array([5.0, -3.0]), np.zeros(2)
+    first = arm_ode.ode_for(ArmModel(robot, lambda t: u, lambda t: tc))
+    robot.contact = dataclasses.replace(robot.contact, normal_force=20.0)
+    arm = ArmModel(robot, lambda t: u, lambda t: tc)
+    second = arm_ode.ode_for(arm)
+    assert second is not first
+    y = np.concatenate([robot.initial_configuration, [0.3, -0.2], np.zeros(arm.states.size)])
+    np.testing.assert_allclose(np.array(second.rhs(y, u, tc)).ravel(), arm.rhs(0.0, y),
+                               rtol=1e-12, atol=1e-12)
 
 
 def test_a_failing_cvodes_run_raises(

@@ -452,3 +452,81 @@ def test_a_dual_warm_start_starts_at_the_old_solution(scara_dyn):
     assert again.problem.scales.t_f == pytest.approx(first.t_f)
     assert reports[0]["t_f"] == pytest.approx(first.t_f, rel=1e-12)
     assert again.t_f > first.t_f  # the tighter bounds cost time
+
+
+def test_a_dual_warm_start_carries_multipliers_that_are_stationary(scara_dyn, monkeypatch):
+    # At the carried point, ∇f + Jᵀ λ_g + λ_x = 0 must hold in the new problem's scaling as it
+    # held at the old optimum in the old one (the t_f scales differ about 3x here).
+    import casadi as ca
+
+    from planner import solve
+    from planner.solve import _solve
+
+    timing, x0, t_f0, tau = slowed_start(scara_dyn)
+    opts = PlanOptions()
+    first = _solve(scara_dyn, timing, tau, x0, t_f0, opts, None)
+    calls = {}
+
+    class Recorder:
+        def __init__(self, solver):
+            self.solver = solver
+
+        def __call__(self, **kw):
+            calls.update(kw)
+            return self.solver(**kw)
+
+        def stats(self):
+            return self.solver.stats()
+
+    build = solve.build_problem
+
+    def recording_build(*args, **kwargs):
+        problem = build(*args, **kwargs)
+        calls["problem"], calls["jac"] = problem, problem.solver.get_function("nlp_jac_g")
+        problem.solver = Recorder(problem.solver)
+        return problem
+
+    monkeypatch.setattr(solve, "build_problem", recording_build)
+    _solve(scara_dyn, timing, tau, first.x, first.t_f, opts, None, backoff=1e-4, duals=first)
+    problem = calls["problem"]
+    assert first.problem.scales.t_f / problem.scales.t_f > 2.0
+    J = np.array(ca.densify(calls["jac"](calls["x0"], [])[1]))
+    grad = np.zeros(J.shape[1])
+    grad[problem.n_params] = 1.0  # f = t̂_f
+    residual = grad + J.T @ np.ravel(calls["lam_g0"]) + np.ravel(calls["lam_x0"])
+    assert np.abs(residual).max() < 1e-7
+
+
+class FakeProbe:
+    """Limits of a timing as a function of t_f alone, for feasible_start."""
+
+    def __init__(self, limits):
+        self.tau = np.linspace(0.0, 1.0, 5)
+        self.limits = limits
+
+    def at(self, x, t_f, tau):
+        return self.limits(t_f) * np.ones((2, tau.size)), np.zeros((0, tau.size))
+
+
+def test_feasible_start_slows_down_until_the_limits_hold() -> None:
+    from planner.solve import FEASIBLE_SHARE, feasible_start
+
+    # An acceleration-like limit, 1.3 times its bound at t_f = 2 s, and a speed-like one.
+    for power in (2.0, 1.0):
+        def limits(t_f, power=power):
+            return 1.3 * (2.0 / t_f) ** power
+
+        t_f = feasible_start(FakeProbe(limits), None, 2.0, 1.0)
+        assert limits(t_f) <= FEASIBLE_SHARE
+        assert t_f < 2.0 * 1.3 ** (1.0 / power) * 1.01  # no slower than it needs, nearly
+    # Already feasible: unchanged.
+    assert feasible_start(FakeProbe(lambda t_f: 0.5), None, 2.0, 1.0) == 2.0
+
+
+@pytest.mark.parametrize("limits", [lambda t_f: 1.2, lambda t_f: np.nan,
+                                    lambda t_f: 1.1 + 0.1 * (2.0 / t_f) ** 2],
+                         ids=["static", "nan", "static part"])
+def test_feasible_start_leaves_what_slowing_cannot_fix(limits) -> None:
+    from planner.solve import feasible_start
+
+    assert feasible_start(FakeProbe(limits), None, 2.0, 1.0) == 2.0
