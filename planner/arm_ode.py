@@ -114,7 +114,7 @@ def build_ode(arm: Any) -> ArmOde | None:
 
 #: ODEs kept, by the digest of what they were built from.
 ODES_KEPT = 8
-_ODES: dict[str, tuple[Any, ArmOde | None]] = {}
+_ODES: dict[str, ArmOde | None] = {}
 
 
 def ode_key(arm: Any) -> str:
@@ -157,8 +157,8 @@ def ode_for(arm: Any) -> ArmOde | None:
             ode = None
         if ode is not None:
             ode.start_compiling()
-        _ODES[key] = (arm.robot, ode)
-    return _ODES[key][1]
+        _ODES[key] = ode
+    return _ODES[key]
 
 
 def spline_of_t(t: ca.MX, knots: np.ndarray, coeffs: np.ndarray) -> ca.MX:

@@ -95,13 +95,6 @@ def inverse_dynamics(model: pin.Model, q: ca.SX, v: ca.SX, a: ca.SX) -> ca.SX | 
     return ca.vertcat(*tau)
 
 
-def supported(model: pin.Model) -> bool:
-    """Whether :func:`inverse_dynamics` can write this model's dynamics."""
-    return all(joint_axis(model.joints[i]) is not None for i in range(1, model.njoints)) and (
-        model.nq == model.nv
-    )
-
-
 def mass_matrix_and_bias(model: pin.Model, q: ca.SX, v: ca.SX) -> tuple[ca.SX, ca.SX] | None:
     """M(q) (rotor inertia included; kg m²) and the bias C(q, q̇) q̇ + g(q) (N m), or None."""
     a = ca.SX.sym("a", model.nv)

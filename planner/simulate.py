@@ -627,18 +627,18 @@ def _plan_signals(
     return u, planned_torque, time.perf_counter() - t0, start
 
 
-def prepare(robot: Any) -> None:
+def prepare(robot: Any) -> arm_ode.ArmOde | None:
     """Build the robot's compiled ODE and start its compiler (planner.arm_ode), if it has one.
 
     plan() calls this before it optimises, so that the compiler has finished by the time the
     simulation runs; later plans of the same robot find the ODE built.
     """
-    arm_ode.ode_for(ArmModel(robot, None, _no_signal))
+    return arm_ode.ode_for(ArmModel(robot, None, _no_signal))
 
 
 def ready_to_simulate(robot: Any) -> None:
     """:func:`prepare`, and wait for its compiler: what a forked simulation must find done."""
-    ode = arm_ode.ode_for(ArmModel(robot, None, _no_signal))
+    ode = prepare(robot)
     if ode is not None:
         ode.function()
 

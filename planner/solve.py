@@ -1126,13 +1126,4 @@ def _verified_plan(
     return result
 
 
-__all__ = [
-    "METHODS",
-    "BSplineOptions",
-    "PaperOptions",
-    "PlanOptions",
-    "attach_simulation",
-    "plan",
-    "prepare",
-    "prepare_simulation",
-]
+__all__ = ["METHODS", "BSplineOptions", "PaperOptions", "PlanOptions", "plan", "prepare"]

@@ -13,7 +13,7 @@ import pinocchio as pin
 import pytest
 from test_chain import MODELS, random_states
 
-from planner.rigid_body import inverse_dynamics, mass_matrix_and_bias, supported
+from planner.rigid_body import inverse_dynamics, mass_matrix_and_bias
 
 
 def with_armature(model: pin.Model) -> pin.Model:
@@ -61,7 +61,6 @@ def test_an_unknown_joint_gives_no_expression() -> None:
     jid = model.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")
     model.appendBodyToJoint(jid, pin.Inertia.Random(), pin.SE3.Identity())
     q, v, a = (ca.SX.sym(s, n) for s, n in (("q", model.nq), ("v", model.nv), ("a", model.nv)))
-    assert not supported(model)
     assert inverse_dynamics(model, q, v, a) is None
     assert mass_matrix_and_bias(model, q, v) is None
 
