@@ -105,12 +105,8 @@ from typing import Any
 
 import numpy as np
 import ruckig
-import toppra
-import toppra.algorithm
-import toppra.constraint
-from toppra.constraint import DiscretizationType
-from toppra.interpolator import AbstractGeometricPath
 
+from planner import deferred
 from planner.dynamics import PathDynamics
 from planner.errors import InfeasibleError, SolverError
 from planner.limits import (
@@ -123,6 +119,13 @@ from planner.limits import (
     all_limits,
     check_at_rest,
 )
+
+deferred.defer("matplotlib.pyplot")  # toppra imports it for plots the bound never draws
+import toppra  # noqa: E402
+import toppra.algorithm  # noqa: E402
+import toppra.constraint  # noqa: E402
+from toppra.constraint import DiscretizationType  # noqa: E402
+from toppra.interpolator import AbstractGeometricPath  # noqa: E402
 
 log = logging.getLogger(__name__)
 

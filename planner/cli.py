@@ -15,6 +15,7 @@ infeasible path) or an output that cannot be written; 3 the optimiser failed (So
 from __future__ import annotations
 
 import argparse
+import gc
 import logging
 import math
 import os
@@ -26,8 +27,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from planner import export
+from planner import export, figure_jobs
 from planner.errors import ConfigError, PlannerError, SolverError
+from planner.forked import ForkedWorker
 from planner.joint_paths import read_csv
 from planner.result import Plan, Trajectory
 from planner.robot import Robot, find_config, load_robot
@@ -345,16 +347,16 @@ def plan_options(args: argparse.Namespace) -> PlanOptions:
 
 
 def write_outputs(plan: Plan, traj: Trajectory, args: argparse.Namespace, staging: Path,
-                  joint_trajectory: Path | None) -> None:
+                  joint_trajectory: Path | None,
+                  figure_workers: Sequence[ForkedWorker] = ()) -> None:
     """Stage the CSV, the figures, the page and the joint trajectory (the report is last).
 
-    The figures render in forked workers while the rest is written here.
+    The figures render in the workers forked before the plan (planner.figure_jobs), or
+    here if there are none, while the rest is written here.
     """
-    figures: Any = None
+    figures = None
     if not args.no_plots:
-        from planner import plots
-
-        figures = plots.start_figures(plan, traj, staging, workers=plots.FIGURE_WORKERS)
+        figures = figure_jobs.start_figures(plan, traj, staging, workers=figure_workers)
     try:
         export.write_trajectory_csv(traj, plan.robot, plan.path.unit,
                                     staging / export.TRAJECTORY_FILE)
@@ -476,6 +478,18 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         OSError: If an output cannot be written.
     """
     start = time.monotonic()
+    # The figure workers import the plotting stack while the plan is made.
+    workers = [] if args.no_plots else figure_jobs.start_workers()
+    try:
+        return _run(args, argv, start, workers)
+    finally:
+        for worker in workers:
+            worker.close()
+
+
+def _run(args: argparse.Namespace, argv: Sequence[str], start: float,
+         workers: Sequence[ForkedWorker]) -> int:
+    """:func:`run`, with the figure workers started at ``start`` (time.monotonic, s)."""
     config = resolve_config(args.robot, args.config)
     robot = load_robot(config)
     if args.config is not None:
@@ -494,7 +508,7 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
             _check_output_size(result.t_f, args.rate)
             writing = time.monotonic()
             traj = result.sample(args.rate, hold_to_grid=args.hold_to_grid)
-            write_outputs(result, traj, args, outset.staging, jt_file)
+            write_outputs(result, traj, args, outset.staging, jt_file, workers)
         finally:
             if progress is not None:
                 progress.close()
@@ -584,7 +598,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns:
         The exit code (see the module docstring).
     """
+    program = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
+    if program:
+        # A short-lived process: what is imported is never garbage, so the collector need
+        # not scan it again (nor at exit); the forked workers' pages stay shared too.
+        gc.freeze()
     # The planner's warnings reach the user in the summary and report.json (Plan.warnings,
     # the bound's and the simulation's errors); stderr keeps to the one error line.
     logging.basicConfig(level=logging.ERROR, format="%(levelname)s: %(name)s: %(message)s")
@@ -618,6 +637,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+        if program:
+            gc.freeze()  # the process ends: nothing to gain from collecting what it made
 
 
 #: The flag of each planner option (PlanOptions field) the command line sets.

@@ -17,13 +17,7 @@ OFF_SCALE times the peak) is written in the panel instead, so that the curve sta
 from __future__ import annotations
 
 import io
-import logging
-import multiprocessing
-import os
-import signal
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +25,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
+import matplotlib.text as mtext
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -40,13 +35,10 @@ from planner.export import atomic_write, joint_units
 from planner.limits import ACTIVE_MARGIN, all_limits
 from planner.result import Plan, Trajectory
 
-log = logging.getLogger(__name__)
-
 DPI = 110
 OFF_SCALE = 6.0  # a limit above this many times the peak is written, not drawn
 COLORS = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown"]
 AXES = "xyz"
-FIGURES = ["path.png", "timing.png", "joints.png", "cartesian.png", "drives.png"]
 
 
 #: Most joints side by side in the per-joint figures; more wrap onto further rows of panels.
@@ -77,17 +69,105 @@ def _joint_grid(quantities: int, joints: int, panel_height: float
 
 def _figure(rows: int, cols: int, width: float, height: float) -> tuple[Figure, np.ndarray]:
     """A figure with a rows × cols grid of axes (always a 2-D array), on the Agg canvas."""
-    fig = Figure(figsize=(width, height), dpi=DPI, layout="constrained")
+    fig = Figure(figsize=(width, height), dpi=DPI)
     FigureCanvasAgg(fig)
     axes = fig.subplots(rows, cols, squeeze=False, sharex="col")
     return fig, axes
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    """Render a figure to PNG and write it atomically."""
+    """Lay a figure out, render it to PNG and write it atomically."""
+    _layout(fig)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=DPI)
     return atomic_write(path, lambda fh: fh.write(buf.getvalue()))
+
+
+#: Space (points) between a panel's texts and the next panel, or the figure's edge.
+PAD = 5.0
+
+
+def _layout(fig: Figure) -> None:
+    """Size and place a figure's grid of panels so that every text around them just fits.
+
+    matplotlib's constrained layout would find the same margins for any figure, by measuring
+    every artist of every panel, twice over, which costs about as much as drawing them.
+    Here the grid is known, so only the texts that set the margins are measured: the
+    suptitle, each panel's title, y tick labels and y label, and the x tick labels and x
+    label where they show. Two passes, because the ticks depend on the panels' size.
+    """
+    renderer = fig.canvas.get_renderer()
+    width, height = fig.bbox.width, fig.bbox.height
+    pad = PAD * fig.dpi / 72.0
+    top = pad
+    if fig.get_suptitle():
+        title = fig.suptitle(fig.get_suptitle(), y=1.0 - pad / height, va="top")
+        top += title.get_window_extent(renderer).height + pad
+    cells = [(ax, ax.get_subplotspec()) for ax in fig.axes if ax.get_visible()]
+    spec = cells[0][1].get_gridspec()
+    rows, cols = spec.nrows, spec.ncols
+    for _ in range(2):
+        left, right, above, below = (np.zeros(cols), np.zeros(cols), np.zeros(rows),
+                                     np.zeros(rows))
+        for ax, sub in cells:
+            r, c = sub.rowspan.start, sub.colspan.start
+            margins = _margins(ax, renderer)
+            left[c], right[c] = max(left[c], margins[0]), max(right[c], margins[1])
+            above[r], below[r] = max(above[r], margins[2]), max(below[r], margins[3])
+        w = (width - (cols + 1) * pad - left.sum() - right.sum()) / cols
+        h = (height - top - rows * pad - above.sum() - below.sum()) / rows
+        x0 = pad + np.cumsum(left) + np.arange(cols) * (w + pad) + np.cumsum(right) - right
+        y1 = height - top - np.cumsum(above) - np.arange(rows) * (h + pad) - (
+            np.cumsum(below) - below)
+        for ax, sub in cells:
+            r, c = sub.rowspan.start, sub.colspan.start
+            ax.set_position([x0[c] / width, (y1[r] - h) / height, w / width, h / height])
+
+
+def _margins(ax: Axes, renderer: Any) -> tuple[float, float, float, float]:
+    """Room (pixels) a panel's texts take left, right, above and below its frame."""
+    pt = ax.figure.dpi / 72.0
+
+    def size(text: Any) -> tuple[float, float]:
+        if not text.get_visible() or not text.get_text():
+            return 0.0, 0.0
+        box = text.get_window_extent(renderer)
+        return box.width, box.height
+
+    def tick_labels(axis: Any) -> list[tuple[float, float]]:
+        low, high = sorted(axis.get_view_interval())
+        locs = [v for v in axis.get_majorticklocs() if low <= v <= high]
+        labels = axis.get_major_formatter().format_ticks(locs)
+        prop = axis.get_label().get_fontproperties().copy()
+        prop.set_size(matplotlib.rcParams[f"{axis.axis_name}tick.labelsize"])
+        out = [size(mtext.Text(text=s, fontproperties=prop, figure=ax.figure)) for s in labels]
+        offset = axis.get_major_formatter().get_offset()
+        if offset:
+            out.append(size(mtext.Text(text=offset, fontproperties=prop, figure=ax.figure)))
+        return out
+
+    def tick_room(name: str) -> float:
+        rc = matplotlib.rcParams
+        return (rc[f"{name}tick.major.size"] + rc[f"{name}tick.major.pad"]) * pt
+
+    label_pad = matplotlib.rcParams["axes.labelpad"] * pt
+    ys = tick_labels(ax.yaxis)
+    left = max((w for w, _ in ys), default=0.0) + tick_room("y")
+    if ax.yaxis.get_label().get_text():
+        left += size(ax.yaxis.get_label())[0] + label_pad
+    above = 0.0
+    if ax.title.get_text():
+        above = size(ax.title)[1] + matplotlib.rcParams["axes.titlepad"] * pt
+    if ax.yaxis.get_major_formatter().get_offset():  # a "1e-5" above the axis
+        above = max(above, ys[-1][1] + pt)
+    below, right = 0.0, 0.0
+    if ax.xaxis.get_tick_params().get("labelbottom", True):
+        xs = tick_labels(ax.xaxis)
+        below = max((h for _, h in xs), default=0.0) + tick_room("x")
+        right = 0.5 * max((w for w, _ in xs), default=0.0)  # the last label's overhang
+        if ax.xaxis.get_label().get_text():
+            below += size(ax.xaxis.get_label())[1] + label_pad
+    return left, right, above, below
 
 
 def _bounds(plan: Plan) -> dict[tuple[str, str], float]:
@@ -366,110 +446,19 @@ def _rms_line(ax: Axes, t: np.ndarray, current: np.ndarray, bound: float | None)
     return f"\nRMS {rms:.4g} A, RMS limit {bound:.4g} A"
 
 
-#: Forked processes the command line renders its figures in (at most one a core).
-FIGURE_WORKERS = 2
-
-#: What a forked worker renders: set just before the pool forks, read by _render_one.
-_JOB: tuple[Plan, Trajectory, Path] | None = None
-
-
-def _makers() -> list[Callable[[Plan, Trajectory, Path], Path]]:
-    """The figure functions, in FIGURES order."""
-    return [path_figure, timing_figure, joints_figure, cartesian_figure, drives_figure]
+def _makers() -> dict[str, Callable[[Plan, Trajectory, Path], Path]]:
+    """The figure function of each file."""
+    return {"path.png": path_figure, "timing.png": timing_figure, "joints.png": joints_figure,
+            "cartesian.png": cartesian_figure, "drives.png": drives_figure}
 
 
-def _worker_signals() -> None:
-    """In a worker: Ctrl-C and SIGTERM end it quietly (not the command line's handlers)."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+def render(plan: Plan, traj: Trajectory, out_dir: Path, names: list[str]) -> list[Path]:
+    """Render the named figures of a plan into a folder, here.
 
-
-def _render_one(i: int) -> Path:
-    """Render figure i of the job the pool was forked with (in a worker process)."""
-    assert _JOB is not None
-    plan, traj, out_dir = _JOB
-    return _makers()[i](plan, traj, out_dir / FIGURES[i])
-
-
-class FigureJob:
-    """The figures of a plan on their way (see :func:`start_figures`).
-
-    Forked workers render them while this process goes on; :meth:`result` waits for them.
-    """
-
-    def __init__(self, plan: Plan, traj: Trajectory, out_dir: Path, workers: int) -> None:
-        global _JOB
-        self.job = (plan, traj, Path(out_dir))
-        self.pool: ProcessPoolExecutor | None = None
-        self.futures: dict[int, Any] = {}
-        workers = min(workers, os.cpu_count() or 1, len(FIGURES))
-        if workers > 1 and "fork" in multiprocessing.get_all_start_methods():
-            _JOB = self.job
-            self.pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"),
-                                            initializer=_worker_signals)
-            try:
-                # The drive and joint figures have the most panels: they go first.
-                self.futures = {i: self.pool.submit(_render_one, i) for i in (4, 2, 1, 3, 0)}
-            except (BrokenProcessPool, OSError) as exc:
-                log.warning("figures: worker processes failed to start (%s); rendering them "
-                            "here", exc)
-                self.close()
-
-    def result(self) -> list[Path]:
-        """The PNG files, in FIGURES order (rendered here if there are no workers)."""
-        plan, traj, out_dir = self.job
-        if self.pool is not None:
-            try:
-                return [self.futures[i].result() for i in range(len(FIGURES))]
-            except BrokenProcessPool as exc:  # a worker died; a figure's own error propagates
-                log.warning("figures: worker processes failed (%s); rendering them here", exc)
-            finally:
-                self.close()
-        return [make(plan, traj, out_dir / name) for name, make in zip(FIGURES, _makers(),
-                                                                        strict=True)]
-
-    def close(self) -> None:
-        """Stop the workers (waiting for none still queued)."""
-        global _JOB
-        if self.pool is not None:
-            self.pool.shutdown(wait=True, cancel_futures=True)
-            self.pool = None
-            _JOB = None
-
-    def __enter__(self) -> FigureJob:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-
-def start_figures(plan: Plan, traj: Trajectory, out_dir: Path, workers: int = 1) -> FigureJob:
-    """Start rendering every figure of a plan into a folder; see :func:`write_figures`.
-
-    With ``workers`` > 1 (and ``fork``), forked processes render them while the caller goes
-    on with other work; call ``result()`` for the files, or ``close()`` to give up (or use
-    the job as a context manager, which closes it).
-    """
-    return FigureJob(plan, traj, out_dir, workers)
-
-
-def write_figures(plan: Plan, traj: Trajectory, out_dir: Path, workers: int = 1) -> list[Path]:
-    """Write every figure of a plan into a folder.
-
-    Rendering dominates (matplotlib draws every panel's text and lines), and the figures are
-    independent, so with ``workers`` > 1 they render in forked processes, which see the plan
-    without pickling it; the files are the same as those rendered here. Fork only from a
-    process without other threads at work (the command line): a lock another thread holds
-    at the fork stays held in the child.
-
-    Args:
-        plan: The plan.
-        traj: The plan sampled in time (s).
-        out_dir: The folder (must exist).
-        workers: Processes to render in (at most the CPU count); 1, or a platform without
-            ``fork``, renders them one after another in this process.
+    planner.figure_jobs renders them all, in worker processes.
 
     Returns:
-        The PNG files written, in FIGURES order.
+        The PNG files written, in the order of ``names``.
     """
-    return start_figures(plan, traj, out_dir, workers).result()
+    makers = _makers()
+    return [makers[name](plan, traj, Path(out_dir) / name) for name in names]

@@ -34,6 +34,14 @@ import numpy as np
 import pinocchio as pin
 import umsgpack
 
+from planner import deferred
+from planner.errors import ModelError, PlannerError
+from planner.export import atomic_write_text
+from planner.result import Plan, Trajectory
+
+# pinocchio.visualize imports every viewer it has; one of them imports trimesh, which the
+# meshcat one never uses.
+deferred.defer("trimesh")
 with warnings.catch_warnings():
     # meshcat's server module imports a pyzmq module deprecated since pyzmq 17.
     warnings.simplefilter("ignore", DeprecationWarning)
@@ -42,10 +50,6 @@ with warnings.catch_warnings():
     from meshcat.animation import Animation
     from meshcat.servers.tree import SceneTree, find_node, walk
     from pinocchio.visualize import MeshcatVisualizer
-
-from planner.errors import ModelError, PlannerError
-from planner.export import atomic_write_text
-from planner.result import Plan, Trajectory
 
 log = logging.getLogger(__name__)
 

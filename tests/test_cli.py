@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from conftest import DATA, REPORT_KEYS, ROOT, SCARA_URDF, SCARA_YAML, scara_config, write_config
 
-from planner import plots
+from planner import figure_jobs
 from planner.cli import main
 from planner.errors import InfeasibleError, SolverError
 
@@ -152,7 +152,7 @@ def test_run_with_config_plots_and_html(tmp_path: Path, capsys: pytest.CaptureFi
     code, out, err = run(argv, capsys)
     assert code == 0, err
     assert "[" not in out.split("model ")[0]  # --quiet: no progress lines
-    for name in plots.FIGURES:
+    for name in figure_jobs.FIGURES:
         img = mpimg.imread(tmp_path / name)
         assert img.shape[0] > 400 and img.shape[1] > 400, name
     html = (tmp_path / "playback.html").read_text()
@@ -164,7 +164,7 @@ def test_run_with_config_plots_and_html(tmp_path: Path, capsys: pytest.CaptureFi
         "trajectory.csv",
         "report.json",
         "playback.html",
-        *plots.FIGURES,
+        *figure_jobs.FIGURES,
     }
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
     assert report["model"]["config"] == str(config)

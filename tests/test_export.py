@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 from conftest import REPORT_KEYS, SCARA_YAML, scara_config, write_config
 
-from planner import export, plots
+from planner import export, figure_jobs
 from planner.dynamics import build_path_dynamics
+from planner.forked import can_fork
 from planner.kinematics import IKOptions, solve_joint_path
 from planner.paths import make_path
 from planner.result import Plan
@@ -214,8 +215,8 @@ def test_atomic_write_failure_keeps_the_old_file(tmp_path: Path) -> None:
 
 def test_figures(plan: Plan, tmp_path: Path) -> None:
     (tmp_path / "keep.png").write_bytes(b"not mine")
-    files = plots.write_figures(plan, plan.sample(RATE), tmp_path)
-    assert [f.name for f in files] == plots.FIGURES
+    files = figure_jobs.write_figures(plan, plan.sample(RATE), tmp_path)
+    assert [f.name for f in files] == figure_jobs.FIGURES
     for f in files:
         img = mpimg.imread(f)
         h, w = img.shape[:2]
@@ -223,22 +224,43 @@ def test_figures(plan: Plan, tmp_path: Path) -> None:
         # Not blank: many distinct colours (curves, text, limits), mostly white background.
         assert distinct_colours(img) > 50, f.name
     assert (tmp_path / "keep.png").read_bytes() == b"not mine"
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([*plots.FIGURES, "keep.png"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([*figure_jobs.FIGURES, "keep.png"])
 
 
-@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="one CPU: no workers")
+@pytest.mark.skipif(not can_fork(), reason="cannot fork here: no workers")
+@pytest.mark.parametrize("how", ["forked now", "forked before the plan", "one worker died"])
 def test_figures_in_workers_match_those_rendered_here(
-    plan: Plan, tmp_path: Path, caplog: pytest.LogCaptureFixture
+    plan: Plan, tmp_path: Path, caplog: pytest.LogCaptureFixture, how: str
 ) -> None:
-    # The forked workers render from the same plan: the same bytes as a sequential render.
+    # Forked beside this process (seeing the plan) or before the plan (receiving it pickled,
+    # without its dynamics tables), the workers render the same bytes as this process does;
+    # a worker that died leaves its figures to this process, with a warning.
     traj = plan.sample(RATE)
     (tmp_path / "here").mkdir()
-    (tmp_path / "pool").mkdir()
-    here = plots.write_figures(plan, traj, tmp_path / "here", workers=1)
-    with caplog.at_level(logging.WARNING, logger="planner.plots"):
-        pool = plots.write_figures(plan, traj, tmp_path / "pool", workers=2)
-    assert "worker processes failed" not in caplog.text  # the pool rendered them
-    assert [f.name for f in pool] == plots.FIGURES
-    assert [f.parent for f in pool] == [tmp_path / "pool"] * len(pool)
-    for a, b in zip(here, pool, strict=True):
+    (tmp_path / "there").mkdir()
+    here = figure_jobs.write_figures(plan, traj, tmp_path / "here", workers=1)
+    workers = 2 if how == "forked now" else figure_jobs.start_workers(2)
+    if how == "one worker died":
+        workers[0]._proc.kill()
+        workers[0]._proc.join()
+    with caplog.at_level(logging.INFO, logger="planner.forked"):
+        job = figure_jobs.start_figures(plan, traj, tmp_path / "there", workers)
+        assert len(job.calls) == 2 and all(call.forked for _, call in job.calls)
+        there = job.result()
+    if how == "one worker died":
+        assert "running here" in caplog.text
+    else:
+        assert "running here" not in caplog.text  # the workers rendered them all
+    assert [f.name for f in there] == figure_jobs.FIGURES
+    assert [f.parent for f in there] == [tmp_path / "there"] * len(there)
+    for a, b in zip(here, there, strict=True):
         assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_figure_groups_cover_every_figure_once_and_balance_their_cost() -> None:
+    for count in range(1, 7):
+        groups = figure_jobs.groups(count)
+        assert len(groups) == min(count, len(figure_jobs.FIGURES))
+        assert sorted(n for g in groups for n in g) == sorted(figure_jobs.FIGURES)
+    costs = [sum(figure_jobs.COST[n] for n in g) for g in figure_jobs.groups(2)]
+    assert max(costs) - min(costs) <= min(figure_jobs.COST.values())

@@ -126,3 +126,85 @@ def test_a_value_that_does_not_pickle_is_computed_here(caplog: pytest.LogCapture
     caplog.set_level("INFO", logger="planner.forked")
     assert forked.ForkedCall(unpicklable).result() == "here"
     assert "does not pickle" in caplog.text
+
+
+# --- a worker forked before its call is known ---------------------------------------------------
+
+_WARMED: list[int] = []
+
+
+def _warm_here() -> None:
+    _WARMED.append(os.getpid())
+
+
+def _warmed_pid() -> tuple[int, list[int]]:
+    return os.getpid(), list(_WARMED)
+
+
+def _none_or_values(*values: object) -> list[bool]:
+    return [v is None for v in values]
+
+
+@needs_fork
+def test_a_worker_prepares_in_its_process_then_makes_the_call_sent_to_it() -> None:
+    worker = forked.ForkedWorker(_warm_here)
+    assert worker.forked
+    worker.submit(_warmed_pid)
+    pid, warmed = worker.result()
+    assert pid != os.getpid()
+    assert warmed == [pid]  # the preparation ran there, before the call
+    assert _WARMED == []  # and not here
+
+
+@needs_fork
+def test_a_worker_leaves_out_the_omitted_types() -> None:
+    array = np.arange(3.0)
+    worker = forked.ForkedWorker()
+    worker.submit(_none_or_values, array, 1.5, [array], omit=(np.ndarray,))
+    assert worker.result() == [True, False, False]
+    # In-process, nothing is left out.
+    here = forked.ForkedWorker(fork=False)
+    here.submit(_none_or_values, array, 1.5, omit=(np.ndarray,))
+    assert here.result() == [False, False]
+
+
+@needs_fork
+def test_a_worker_whose_call_does_not_pickle_makes_it_here() -> None:
+    worker = forked.ForkedWorker()
+    worker.submit(lambda: os.getpid())
+    assert worker.result() == os.getpid()
+
+
+@needs_fork
+def test_a_worker_that_died_before_its_call_makes_it_here() -> None:
+    worker = forked.ForkedWorker()
+    worker._proc.kill()
+    worker._proc.join()
+    worker.submit(os.getpid)
+    assert worker.result() == os.getpid()
+
+
+@needs_fork
+def test_a_failing_preparation_only_costs_time() -> None:
+    worker = forked.ForkedWorker(lambda: 1 / 0)
+    worker.submit(divmod, 7, 2)
+    assert worker.result() == (3, 1)
+
+
+def test_a_worker_makes_one_call_and_only_after_it_is_sent() -> None:
+    worker = forked.ForkedWorker(fork=False)
+    with pytest.raises(RuntimeError, match="before submit"):
+        worker.result()
+    worker.submit(os.getpid)
+    with pytest.raises(RuntimeError, match="one call"):
+        worker.submit(os.getpid)
+    assert worker.result() == os.getpid()
+
+
+@needs_fork
+def test_closing_an_idle_worker_stops_it() -> None:
+    worker = forked.ForkedWorker()
+    proc = worker._proc
+    worker.close()
+    assert not proc.is_alive()
+    worker.close()

@@ -17,6 +17,7 @@ from conftest import rail_robot, ruckig_duration, scara_config, write_config
 import planner
 from planner.errors import ConfigError, InfeasibleError
 from planner.export import report_dict, write_trajectory_csv
+from planner.figure_jobs import write_figures
 from planner.limits import (
     AccelerationBound,
     Dropped,
@@ -25,7 +26,6 @@ from planner.limits import (
     all_limits,
     check_at_rest,
 )
-from planner.plots import write_figures
 from planner.robot import load_robot
 from planner.solve import PlanOptions, default_path, prepare
 from planner.verify import direct_quantities

@@ -1,0 +1,170 @@
+"""A plan's figures rendered in processes beside other work (planner.plots draws them).
+
+The figures are independent and rendering them dominates the outputs, so they render in
+groups, one group a forked process (planner.forked), balanced by their panels:
+
+* forked when they are asked for (:func:`start_figures` with ``workers`` > 1): the children
+  see the plan without pickling it;
+* or in workers forked before the plan (:func:`start_workers`), which import the plotting
+  stack (matplotlib) while this process plans, and receive the plan pickled, without its
+  dynamics tables, which no figure reads. This process then never imports matplotlib.
+
+A group whose process fails renders here (the same files, or the figure's own error).
+This module imports planner.plots, and so matplotlib, only in the process that renders.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from planner.dynamics import PathDynamics
+from planner.forked import ForkedCall, ForkedWorker
+
+if TYPE_CHECKING:
+    from planner.result import Plan, Trajectory
+
+#: The figure files, in the order they are returned.
+FIGURES = ["path.png", "timing.png", "joints.png", "cartesian.png", "drives.png"]
+
+#: Relative rendering cost of each figure (its panels, with the text they carry), to balance
+#: the groups.
+COST = {"path.png": 1.0, "timing.png": 1.7, "joints.png": 3.2, "cartesian.png": 1.7,
+        "drives.png": 4.1}
+
+#: Processes the command line renders its figures in (at most one a core).
+FIGURE_WORKERS = 2
+
+
+def groups(count: int) -> list[list[str]]:
+    """FIGURES in at most ``count`` groups of about equal cost (costliest placed first)."""
+    count = max(1, min(count, len(FIGURES)))
+    bins: list[list[str]] = [[] for _ in range(count)]
+    load = [0.0] * count
+    for name in sorted(FIGURES, key=COST.__getitem__, reverse=True):
+        k = load.index(min(load))
+        bins[k].append(name)
+        load[k] += COST[name]
+    return [b for b in bins if b]
+
+
+def _warm() -> None:
+    """In a worker, while the plan is made: import what rendering will need.
+
+    That is the plotting stack and the modules the plan's pickle names, so that unpickling
+    it imports nothing.
+    """
+    os.nice(19)  # behind the plan, which has a core to itself only if these yield theirs
+    for name in ("planner.plots", "planner.bound", "planner.simulate", "planner.verify",
+                 "planner.solve"):
+        importlib.import_module(name)
+
+
+def _render(plan: Plan, traj: Trajectory, out_dir: Path, names: list[str]) -> list[Path]:
+    """Render the named figures (in a worker, or here)."""
+    from planner import plots
+
+    return plots.render(plan, traj, out_dir, names)
+
+
+def start_workers(count: int = FIGURE_WORKERS) -> list[ForkedWorker]:
+    """Fork the processes that will render a plan's figures, before the plan is made.
+
+    Fork only from a process without other threads at work (planner.forked); where forking
+    is not possible the list is empty, and the figures render here.
+
+    Args:
+        count: Processes (at most the CPU count and the number of figures).
+
+    Returns:
+        The workers, for :func:`start_figures`; close them if they are not used.
+    """
+    count = min(count, os.cpu_count() or 1, len(FIGURES))
+    if count < 2:
+        return []
+    workers = [ForkedWorker(_warm, name=f"figures-{k}") for k in range(count)]
+    return [w for w in workers if w.forked]
+
+
+class FigureJob:
+    """The figures of a plan on their way (see :func:`start_figures`)."""
+
+    def __init__(self, plan: Plan, traj: Trajectory, out_dir: Path,
+                 workers: int | Sequence[ForkedWorker]) -> None:
+        out_dir = Path(out_dir)
+        self.calls: list[tuple[list[str], ForkedCall]] = []
+        if isinstance(workers, int):
+            for names in groups(workers):
+                self.calls.append((names, ForkedCall(_render, plan, traj, out_dir, names,
+                                                     fork=None if workers > 1 else False,
+                                                     name="figures")))
+            return
+        for names, worker in zip(groups(len(workers)), workers, strict=False):
+            worker.submit(_render, plan, traj, out_dir, names, omit=(PathDynamics,))
+            self.calls.append((names, worker))
+        if not self.calls:  # no worker at all: render here
+            self.calls.append((list(FIGURES), ForkedCall(_render, plan, traj, out_dir,
+                                                         list(FIGURES), fork=False)))
+
+    def result(self) -> list[Path]:
+        """The PNG files, in FIGURES order (a group whose process failed renders here)."""
+        files: dict[str, Path] = {}
+        try:
+            for names, call in self.calls:
+                files.update(zip(names, call.result(), strict=True))
+        finally:
+            self.close()
+        return [files[name] for name in FIGURES]
+
+    def close(self) -> None:
+        """Stop the processes still at work (their figures are dropped)."""
+        for _, call in self.calls:
+            call.close()
+
+    def __enter__(self) -> FigureJob:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def write_figures(plan: Plan, traj: Trajectory, out_dir: Path, workers: int = 1) -> list[Path]:
+    """Write every figure of a plan into a folder (planner.plots draws them).
+
+    With ``workers`` > 1 they render in processes forked now, which see the plan without
+    pickling it; the files are the same as those rendered here. Fork only from a process
+    without other threads at work (planner.forked checks): a lock another thread holds at
+    the fork stays held in the child.
+
+    Args:
+        plan: The plan.
+        traj: The plan sampled in time (s).
+        out_dir: The folder (must exist).
+        workers: Processes to render in (at most the CPU count); 1, or a platform without
+            ``fork``, renders them one after another in this process.
+
+    Returns:
+        The PNG files written, in FIGURES order.
+    """
+    return start_figures(plan, traj, out_dir, workers).result()
+
+
+def start_figures(plan: Plan, traj: Trajectory, out_dir: Path,
+                  workers: int | Sequence[ForkedWorker] = 1) -> FigureJob:
+    """Start rendering every figure of a plan into a folder.
+
+    Args:
+        plan: The plan.
+        traj: The plan sampled in time (s).
+        out_dir: The folder (must exist).
+        workers: Processes to fork now (1: render here, in ``result()``), or the workers
+            of :func:`start_workers`, which this job then owns (it closes them).
+
+    Returns:
+        The job: ``result()`` waits for the files, ``close()`` gives up (or use it as a
+        context manager, which closes it).
+    """
+    return FigureJob(plan, traj, out_dir, workers)
