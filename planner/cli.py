@@ -29,7 +29,6 @@ from typing import Any
 
 from planner import export, figure_jobs
 from planner.errors import ConfigError, PlannerError, SolverError
-from planner.forked import ForkedWorker
 from planner.joint_paths import read_csv
 from planner.result import Plan, Trajectory
 from planner.robot import Robot, find_config, load_robot
@@ -348,15 +347,16 @@ def plan_options(args: argparse.Namespace) -> PlanOptions:
 
 def write_outputs(plan: Plan, traj: Trajectory, args: argparse.Namespace, staging: Path,
                   joint_trajectory: Path | None,
-                  figure_workers: Sequence[ForkedWorker] = ()) -> None:
+                  worker: figure_jobs.FigureWorker | None = None) -> None:
     """Stage the CSV, the figures, the page and the joint trajectory (the report is last).
 
-    The figures render in the workers forked before the plan (planner.figure_jobs), or
-    here if there are none, while the rest is written here.
+    The figures render in the worker forked before the plan (planner.figure_jobs), or in
+    processes forked now without one, while the rest is written here.
     """
     figures = None
     if not args.no_plots:
-        figures = figure_jobs.start_figures(plan, traj, staging, workers=figure_workers)
+        figures = figure_jobs.start_figures(
+            plan, traj, staging, workers=figure_jobs.FIGURE_WORKERS if worker is None else worker)
     try:
         export.write_trajectory_csv(traj, plan.robot, plan.path.unit,
                                     staging / export.TRAJECTORY_FILE)
@@ -478,18 +478,18 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         OSError: If an output cannot be written.
     """
     start = time.monotonic()
-    # The figure workers import the plotting stack while the plan is made.
-    workers = [] if args.no_plots else figure_jobs.start_workers()
+    # The figure worker imports the plotting stack while the plan is made.
+    worker = None if args.no_plots else figure_jobs.FigureWorker()
     try:
-        return _run(args, argv, start, workers)
+        return _run(args, argv, start, worker)
     finally:
-        for worker in workers:
+        if worker is not None:
             worker.close()
 
 
 def _run(args: argparse.Namespace, argv: Sequence[str], start: float,
-         workers: Sequence[ForkedWorker]) -> int:
-    """:func:`run`, with the figure workers started at ``start`` (time.monotonic, s)."""
+         worker: figure_jobs.FigureWorker | None) -> int:
+    """:func:`run`, with the figure worker started at ``start`` (time.monotonic, s)."""
     config = resolve_config(args.robot, args.config)
     robot = load_robot(config)
     if args.config is not None:
@@ -508,7 +508,7 @@ def _run(args: argparse.Namespace, argv: Sequence[str], start: float,
             _check_output_size(result.t_f, args.rate)
             writing = time.monotonic()
             traj = result.sample(args.rate, hold_to_grid=args.hold_to_grid)
-            write_outputs(result, traj, args, outset.staging, jt_file, workers)
+            write_outputs(result, traj, args, outset.staging, jt_file, worker)
         finally:
             if progress is not None:
                 progress.close()

@@ -290,9 +290,9 @@ def csv_text(columns: list[tuple[str, str, np.ndarray]]) -> str:
     # Adding 0.0 turns -0.0 into 0.0.
     t = [repr(float(x) + 0.0) for x in columns[0][2]]
     rest = np.column_stack([np.asarray(c[2], dtype=float) + 0.0 for c in columns[1:]])
-    cells = np.char.mod(CSV_FORMAT, rest)
-    for ti, row in zip(t, cells, strict=True):
-        buf.write(ti + "," + ",".join(row) + "\n")
+    row = ",".join([CSV_FORMAT] * rest.shape[1])  # one % a row: C formats the whole row
+    buf.writelines(f"{ti},{row % tuple(values)}\n"
+                   for ti, values in zip(t, rest.tolist(), strict=True))
     return buf.getvalue()
 
 

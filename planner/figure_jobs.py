@@ -5,9 +5,9 @@ groups, one group a forked process (planner.forked), balanced by their panels:
 
 * forked when they are asked for (:func:`start_figures` with ``workers`` > 1): the children
   see the plan without pickling it;
-* or in workers forked before the plan (:func:`start_workers`), which import the plotting
-  stack (matplotlib) while this process plans, and receive the plan pickled, without its
-  dynamics tables, which no figure reads. This process then never imports matplotlib.
+* or by a :class:`FigureWorker` forked before the plan, which imports the plotting stack
+  (matplotlib) while this process plans, receives the plan pickled and forks itself for the
+  other groups. This process then never imports matplotlib.
 
 A group whose process fails renders here (the same files, or the figure's own error).
 This module imports planner.plots, and so matplotlib, only in the process that renders.
@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import importlib
 import os
-from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -64,50 +63,75 @@ def _warm() -> None:
 
 
 def _render(plan: Plan, traj: Trajectory, out_dir: Path, names: list[str]) -> list[Path]:
-    """Render the named figures (in a worker, or here)."""
+    """Render the named figures, here."""
     from planner import plots
 
     return plots.render(plan, traj, out_dir, names)
 
 
-def start_workers(count: int = FIGURE_WORKERS) -> list[ForkedWorker]:
-    """Fork the processes that will render a plan's figures, before the plan is made.
+def _render_groups(plan: Plan, traj: Trajectory, out_dir: Path,
+                   parts: list[list[str]]) -> list[Path]:
+    """Render the first group here and each other one in a process forked from here."""
+    calls = [ForkedCall(_render, plan, traj, out_dir, names, name="figures")
+             for names in parts[1:]]
+    try:
+        files = dict(zip(parts[0], _render(plan, traj, out_dir, parts[0]), strict=True))
+        for names, call in zip(parts[1:], calls, strict=True):
+            files.update(zip(names, call.result(), strict=True))
+    finally:
+        for call in calls:
+            call.close()
+    return [files[name] for name in FIGURES]
 
-    Fork only from a process without other threads at work (planner.forked); where forking
-    is not possible the list is empty, and the figures render here.
+
+class FigureWorker:
+    """A process forked before the plan is made, that will render its figures.
+
+    While the plan is made it imports the plotting stack, at the lowest priority, so that
+    the plan keeps its core; then it receives the plan, pickled without its dynamics tables
+    (which no figure reads), renders the first group of figures and forks itself for the
+    others. Only one process imports, the forks inherit what it imported.
+
+    Fork it only from a process without other threads at work (planner.forked); where
+    forking is not possible (``forked`` is False) the figures render here.
 
     Args:
-        count: Processes (at most the CPU count and the number of figures).
-
-    Returns:
-        The workers, for :func:`start_figures`; close them if they are not used.
+        processes: Processes to render in, the worker included (at most the CPU count).
     """
-    count = min(count, os.cpu_count() or 1, len(FIGURES))
-    if count < 2:
-        return []
-    workers = [ForkedWorker(_warm, name=f"figures-{k}") for k in range(count)]
-    return [w for w in workers if w.forked]
+
+    def __init__(self, processes: int = FIGURE_WORKERS) -> None:
+        self.processes = max(1, min(processes, os.cpu_count() or 1, len(FIGURES)))
+        # Not daemonic: a daemonic process may not fork the others.
+        self.worker = ForkedWorker(_warm, name="figures", daemon=False)
+
+    @property
+    def forked(self) -> bool:
+        """Whether the worker process runs."""
+        return self.worker.forked
+
+    def close(self) -> None:
+        """Stop the worker (and the figures it renders, if any)."""
+        self.worker.close()
 
 
 class FigureJob:
     """The figures of a plan on their way (see :func:`start_figures`)."""
 
     def __init__(self, plan: Plan, traj: Trajectory, out_dir: Path,
-                 workers: int | Sequence[ForkedWorker]) -> None:
+                 workers: int | FigureWorker) -> None:
         out_dir = Path(out_dir)
         self.calls: list[tuple[list[str], ForkedCall]] = []
-        if isinstance(workers, int):
-            for names in groups(workers):
-                self.calls.append((names, ForkedCall(_render, plan, traj, out_dir, names,
-                                                     fork=None if workers > 1 else False,
-                                                     name="figures")))
+        if isinstance(workers, FigureWorker):
+            parts = groups(workers.processes)
+            workers.worker.submit(_render_groups, plan, traj, out_dir, parts,
+                                  omit=(PathDynamics,))
+            # Where the worker does not run, this renders them in result(), as it would.
+            self.calls.append((list(FIGURES), workers.worker))
             return
-        for names, worker in zip(groups(len(workers)), workers, strict=False):
-            worker.submit(_render, plan, traj, out_dir, names, omit=(PathDynamics,))
-            self.calls.append((names, worker))
-        if not self.calls:  # no worker at all: render here
-            self.calls.append((list(FIGURES), ForkedCall(_render, plan, traj, out_dir,
-                                                         list(FIGURES), fork=False)))
+        for names in groups(workers):
+            self.calls.append((names, ForkedCall(_render, plan, traj, out_dir, names,
+                                                 fork=None if workers > 1 else False,
+                                                 name="figures")))
 
     def result(self) -> list[Path]:
         """The PNG files, in FIGURES order (a group whose process failed renders here)."""
@@ -153,15 +177,15 @@ def write_figures(plan: Plan, traj: Trajectory, out_dir: Path, workers: int = 1)
 
 
 def start_figures(plan: Plan, traj: Trajectory, out_dir: Path,
-                  workers: int | Sequence[ForkedWorker] = 1) -> FigureJob:
+                  workers: int | FigureWorker = 1) -> FigureJob:
     """Start rendering every figure of a plan into a folder.
 
     Args:
         plan: The plan.
         traj: The plan sampled in time (s).
         out_dir: The folder (must exist).
-        workers: Processes to fork now (1: render here, in ``result()``), or the workers
-            of :func:`start_workers`, which this job then owns (it closes them).
+        workers: Processes to fork now (1: render here, in ``result()``), or a
+            :class:`FigureWorker` forked before, which this job then owns (it closes it).
 
     Returns:
         The job: ``result()`` waits for the files, ``close()`` gives up (or use it as a

@@ -76,10 +76,11 @@ def _answer(fn: Callable[..., Any], args: tuple[Any, ...], conn: Any) -> None:
     conn.close()
 
 
-def _fork(target: Callable[..., None], args: tuple[Any, ...], name: str) -> Any:
+def _fork(target: Callable[..., None], args: tuple[Any, ...], name: str,
+          daemon: bool = True) -> Any:
     """Start a forked process with SIGINT and SIGTERM held; None if it fails to start."""
     ctx = multiprocessing.get_context("fork")
-    proc = ctx.Process(target=target, args=args, daemon=True, name=name)
+    proc = ctx.Process(target=target, args=args, daemon=daemon, name=name)
     held = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
     try:
         proc.start()
@@ -193,10 +194,12 @@ class ForkedWorker(ForkedCall):
         warm: Preparation for the call, run in the child (a failure there is only logged).
         fork: Whether to fork (default: :func:`can_fork`).
         name: The child's name, for logs.
+        daemon: False lets the call fork processes of its own (a daemonic process may not);
+            the worker must then be closed before this process exits, which waits for it.
     """
 
     def __init__(self, warm: Callable[[], Any] | None = None, *, fork: bool | None = None,
-                 name: str = "planner-worker") -> None:
+                 name: str = "planner-worker", daemon: bool = True) -> None:
         self.fn, self.args, self.name = _not_submitted, (), name
         self.forked = False
         self._proc = self._conn = self._jobs = None
@@ -205,7 +208,7 @@ class ForkedWorker(ForkedCall):
         ctx = multiprocessing.get_context("fork")
         jobs_out, jobs_in = ctx.Pipe(duplex=False)
         receive, send = ctx.Pipe(duplex=False)
-        proc = _fork(_waiting_child, (warm, jobs_out, send, (jobs_in, receive)), name)
+        proc = _fork(_waiting_child, (warm, jobs_out, send, (jobs_in, receive)), name, daemon)
         jobs_out.close()
         send.close()
         if proc is None:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import io
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +26,6 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import matplotlib.text as mtext
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -93,8 +93,10 @@ def _layout(fig: Figure) -> None:
     matplotlib's constrained layout would find the same margins for any figure, by measuring
     every artist of every panel, twice over, which costs about as much as drawing them.
     Here the grid is known, so only the texts that set the margins are measured: the
-    suptitle, each panel's title, y tick labels and y label, and the x tick labels and x
-    label where they show. Two passes, because the ticks depend on the panels' size.
+    suptitle, each panel's title, y tick labels (with their offset, such as "1e-5") and
+    y label, and the x tick labels and x label where they show. Two passes, because the
+    ticks depend on the panels' size. Titles are placed here (an offset text lifts its
+    panel's title above it), so that matplotlib need not place them at each draw.
     """
     renderer = fig.canvas.get_renderer()
     width, height = fig.bbox.width, fig.bbox.height
@@ -109,65 +111,84 @@ def _layout(fig: Figure) -> None:
     for _ in range(2):
         left, right, above, below = (np.zeros(cols), np.zeros(cols), np.zeros(rows),
                                      np.zeros(rows))
+        lifts = []
         for ax, sub in cells:
             r, c = sub.rowspan.start, sub.colspan.start
-            margins = _margins(ax, renderer)
-            left[c], right[c] = max(left[c], margins[0]), max(right[c], margins[1])
-            above[r], below[r] = max(above[r], margins[2]), max(below[r], margins[3])
+            m = _margins(ax, renderer)
+            left[c], right[c] = max(left[c], m.left), max(right[c], m.right)
+            above[r], below[r] = max(above[r], m.above), max(below[r], m.below)
+            lifts.append(m.lift)
         w = (width - (cols + 1) * pad - left.sum() - right.sum()) / cols
         h = (height - top - rows * pad - above.sum() - below.sum()) / rows
         x0 = pad + np.cumsum(left) + np.arange(cols) * (w + pad) + np.cumsum(right) - right
         y1 = height - top - np.cumsum(above) - np.arange(rows) * (h + pad) - (
             np.cumsum(below) - below)
-        for ax, sub in cells:
+        for (ax, sub), lift in zip(cells, lifts, strict=True):
             r, c = sub.rowspan.start, sub.colspan.start
             ax.set_position([x0[c] / width, (y1[r] - h) / height, w / width, h / height])
+            ax.title.set_y(1.0 + lift / h)
 
 
-def _margins(ax: Axes, renderer: Any) -> tuple[float, float, float, float]:
-    """Room (pixels) a panel's texts take left, right, above and below its frame."""
+@dataclass
+class _Margins:
+    """Room (pixels) a panel's texts take around its frame, and its title's lift above it."""
+
+    left: float
+    right: float
+    above: float
+    below: float
+    lift: float
+
+
+def _text_size(renderer: Any, text: str, prop: Any) -> tuple[float, float]:
+    """Width and height (pixels) of a one-line text as the renderer draws it."""
+    width, height, _ = renderer.get_text_width_height_descent(
+        text, prop, ismath="TeX" if matplotlib.rcParams["text.usetex"] else "$" in text)
+    return width, height
+
+
+def _margins(ax: Axes, renderer: Any) -> _Margins:
+    """The room a panel's title, tick labels and axis labels take (see :func:`_layout`)."""
     pt = ax.figure.dpi / 72.0
+    rc = matplotlib.rcParams
 
-    def size(text: Any) -> tuple[float, float]:
+    def extent(text: Any) -> tuple[float, float]:
         if not text.get_visible() or not text.get_text():
             return 0.0, 0.0
         box = text.get_window_extent(renderer)
         return box.width, box.height
 
-    def tick_labels(axis: Any) -> list[tuple[float, float]]:
+    def tick_labels(axis: Any) -> tuple[list[tuple[float, float]], tuple[float, float]]:
+        """Sizes of the tick labels in view, and of the axis's offset text."""
         low, high = sorted(axis.get_view_interval())
         locs = [v for v in axis.get_majorticklocs() if low <= v <= high]
-        labels = axis.get_major_formatter().format_ticks(locs)
+        formatter = axis.get_major_formatter()
         prop = axis.get_label().get_fontproperties().copy()
-        prop.set_size(matplotlib.rcParams[f"{axis.axis_name}tick.labelsize"])
-        out = [size(mtext.Text(text=s, fontproperties=prop, figure=ax.figure)) for s in labels]
-        offset = axis.get_major_formatter().get_offset()
-        if offset:
-            out.append(size(mtext.Text(text=offset, fontproperties=prop, figure=ax.figure)))
-        return out
+        prop.set_size(rc[f"{axis.axis_name}tick.labelsize"])
+        sizes = [_text_size(renderer, s, prop) for s in formatter.format_ticks(locs) if s]
+        offset = formatter.get_offset()
+        return sizes, (_text_size(renderer, offset, prop) if offset else (0.0, 0.0))
 
     def tick_room(name: str) -> float:
-        rc = matplotlib.rcParams
         return (rc[f"{name}tick.major.size"] + rc[f"{name}tick.major.pad"]) * pt
 
-    label_pad = matplotlib.rcParams["axes.labelpad"] * pt
-    ys = tick_labels(ax.yaxis)
+    label_pad = rc["axes.labelpad"] * pt
+    ys, (_, offset) = tick_labels(ax.yaxis)
     left = max((w for w, _ in ys), default=0.0) + tick_room("y")
     if ax.yaxis.get_label().get_text():
-        left += size(ax.yaxis.get_label())[0] + label_pad
-    above = 0.0
+        left += extent(ax.yaxis.get_label())[0] + label_pad
+    lift = offset + pt if offset else 0.0  # the offset text sits on the frame's top left
+    above = lift
     if ax.title.get_text():
-        above = size(ax.title)[1] + matplotlib.rcParams["axes.titlepad"] * pt
-    if ax.yaxis.get_major_formatter().get_offset():  # a "1e-5" above the axis
-        above = max(above, ys[-1][1] + pt)
+        above += extent(ax.title)[1] + rc["axes.titlepad"] * pt
     below, right = 0.0, 0.0
     if ax.xaxis.get_tick_params().get("labelbottom", True):
-        xs = tick_labels(ax.xaxis)
+        xs, _ = tick_labels(ax.xaxis)
         below = max((h for _, h in xs), default=0.0) + tick_room("x")
         right = 0.5 * max((w for w, _ in xs), default=0.0)  # the last label's overhang
         if ax.xaxis.get_label().get_text():
-            below += size(ax.xaxis.get_label())[1] + label_pad
-    return left, right, above, below
+            below += extent(ax.xaxis.get_label())[1] + label_pad
+    return _Margins(left, right, above, below, lift)
 
 
 def _bounds(plan: Plan) -> dict[tuple[str, str], float]:
@@ -207,7 +228,7 @@ def _on_scale(bound: float, peak: float) -> bool:
 
 def _note(ax: Axes, text: str, header: str | None = None) -> None:
     """Title a panel with its note (and a header line above it, for the top row)."""
-    ax.set_title(text if header is None else f"{header}\n{text}", fontsize=9)
+    ax.set_title(text if header is None else f"{header}\n{text}", fontsize=9, y=1.0)
 
 
 def _finish(axes: np.ndarray, xlabel: str = "t (s)") -> None:
@@ -285,7 +306,8 @@ def path_figure(plan: Plan, traj: Trajectory, path: Path) -> Path:
     flat = np.ptp(p[:, other]) <= 1e-9
     ax.set_title(
         f"{plan.robot.name}: tool path '{plan.path.kind}', γ_f = {plan.path.gamma_end:.4g} "
-        f"{plan.path.unit}" + ("" if flat else f"\n(projected on the {AXES[i]}-{AXES[j]} plane)")
+        f"{plan.path.unit}" + ("" if flat else f"\n(projected on the {AXES[i]}-{AXES[j]} plane)"),
+        y=1.0,
     )
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)

@@ -11,6 +11,7 @@ callback that timestamps its stages) or a peer library on the same input. It mea
 4. joint-space paths against toppra: its own problem (speed and acceleration only) and the
    UR5 through five configurations under all its limits;
 5. peak memory (tracemalloc of one SCARA ``plan()``, max RSS after each section);
+6. the SCARA main job from the command line, as the README runs it (a fresh process each);
 
 and writes BENCHMARKS.md (``--out``) with the machine, the load, one table per measurement and
 a short reading generated from the numbers. ``--repeat N`` repetitions (default 3) give
@@ -23,6 +24,7 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import importlib.metadata
+import json
 import logging
 import os
 import platform
@@ -446,6 +448,19 @@ class Results:
     tracemalloc_peak_mib: float = float("nan")
     tracemalloc_wall_s: float = float("nan")
     rss_mib: dict[str, float] = field(default_factory=dict)
+    cli: CliResult | None = None
+
+
+@dataclass
+class CliResult:
+    """Section 6: the main job's wall time (s) per fresh process, and its report's times."""
+
+    command: list[str]
+    first_s: float
+    wall: list[float]
+    planning: list[float]
+    inside: list[float]
+    error: str | None = None
 
 
 def path_label(robot: planner.Robot) -> str:
@@ -533,6 +548,38 @@ def run_memory(cfg: Config, res: Results) -> None:
     tracemalloc.stop()
 
 
+#: Section 6: the README's main job (its output folder is set per run), and its runs after
+#: the first (at least; a run takes a few seconds).
+CLI_COMMAND = ["scripts/plan.py", "robots/scara.urdf", "--html"]
+CLI_RUNS = 5
+
+
+def cli_once(out: Path, env: dict[str, str]) -> tuple[float, dict[str, Any]]:
+    """One run of the main job in a fresh process: its wall time (s) and its report."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, *CLI_COMMAND, "--quiet", "--out", str(out)], cwd=ROOT,
+                   env=env, check=True, capture_output=True, timeout=300)
+    wall = time.perf_counter() - t0
+    return wall, json.loads((out / "report.json").read_text())
+
+
+def run_cli(cfg: Config, tmp: Path) -> CliResult:
+    """Section 6: the first run with an empty cache of compiled functions, then the rest."""
+    env = {**os.environ, codegen.ENV_CACHE: str(tmp / "cli-compiled")}
+    res = CliResult(CLI_COMMAND, float("nan"), [], [], [])
+    try:
+        res.first_s, _ = cli_once(tmp / "cli-first", env)
+        for k in range(cfg.repeat if cfg.quick else max(CLI_RUNS, cfg.repeat)):
+            wall, report = cli_once(tmp / f"cli-{k}", env)
+            res.wall.append(wall)
+            res.planning.append(report["planning_wall_time_s"])
+            res.inside.append(report["wall_time_s"])
+    except (subprocess.SubprocessError, OSError, KeyError, ValueError) as exc:
+        res.error = f"{type(exc).__name__}: {exc}"
+        log.warning("main job failed: %s", res.error)
+    return res
+
+
 def run_benchmarks(cfg: Config) -> Results:
     """Measure everything in this process."""
     res = Results(cfg, dt.datetime.now(dt.UTC), os.getloadavg(), others_busy())
@@ -554,6 +601,7 @@ def run_benchmarks(cfg: Config) -> Results:
         res.rss_mib["4. joint paths vs toppra"] = max_rss_mib()
         run_memory(cfg, res)
         res.rss_mib["5. tracemalloc plan()"] = max_rss_mib()
+        res.cli = run_cli(cfg, tmp)
         if cache_before is None:
             del os.environ[codegen.ENV_CACHE]
         else:
@@ -890,6 +938,29 @@ def memory_section(res: Results) -> list[str]:
     ]
 
 
+def cli_section(res: Results) -> list[str]:
+    """Section 6: the main job from the command line."""
+    c = res.cli
+    head = [
+        "## 6. The SCARA main job from the command line",
+        f"`python {' '.join(c.command)}` as the README runs it (with `--quiet` and an `--out` "
+        "folder of its own), each run a fresh process: plan, verify, bound, simulate, and "
+        "write the CSV, the report, the five figures and the playback page. *wall* is the "
+        "process's wall time from start to exit; *planning* and *inside main* are the "
+        "report's `planning_wall_time_s` and `wall_time_s` (what main() spends, imports "
+        "excluded), so *wall* − *inside main* is the interpreter's start-up with the imports, "
+        "and its exit. *first run* starts with an empty cache of compiled functions, which "
+        "it fills (the C compiler runs); the other runs load them.",
+    ]
+    if c.error is not None or not c.wall:
+        return [*head, f"The main job failed: {c.error}."]
+    med = statistics.median
+    row = [fmt(med(c.wall)), fmt(min(c.wall)), fmt(max(c.wall)), fmt(med(c.planning)),
+           fmt(med(c.inside)), fmt(med(c.wall) - med(c.inside)), fmt(c.first_s), str(len(c.wall))]
+    return [*head, table(["wall s (median)", "min", "max", "planning s", "inside main s",
+                          "start-up and exit s", "first run s", "runs"], [row])]
+
+
 def _joint_row(a: ArmResult) -> list[str]:
     p, tp = ok_plan(a.plans), a.toppra
     if p is None or tp is None:
@@ -1014,14 +1085,23 @@ def reading(res: Results) -> list[str]:
     mem = (f"**Memory:** tracemalloc peak {res.tracemalloc_peak_mib:.1f} MiB for one SCARA "
            f"plan(); max RSS {max(res.rss_mib.values(), default=float('nan')):.0f} MiB.")
     return ["## Reading", *_reading_arms(res), *_reading_rails(res), *_reading_scara(res), mem,
-            _reading_load(res)]
+            *_reading_cli(res), _reading_load(res)]
+
+
+def _reading_cli(res: Results) -> list[str]:
+    c = res.cli
+    if c is None or not c.wall:
+        return []
+    return [f"**Main job:** `python {' '.join(c.command)}` takes "
+            f"{statistics.median(c.wall):.3g} s wall in a fresh process (median of "
+            f"{len(c.wall)}; {c.first_s:.3g} s on the first run, which compiles)."]
 
 
 def build_report(res: Results, argv: list[str]) -> str:
     """The BENCHMARKS.md text."""
     parts = [*header(res, argv), *machine_section(res), *arms_section(res),
              *rails_section(res), *scara_section(res), *joint_section(res),
-             *memory_section(res), *reading(res)]
+             *memory_section(res), *cli_section(res), *reading(res)]
     return "\n\n".join(parts) + "\n"
 
 

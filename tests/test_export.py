@@ -228,26 +228,27 @@ def test_figures(plan: Plan, tmp_path: Path) -> None:
 
 
 @pytest.mark.skipif(not can_fork(), reason="cannot fork here: no workers")
-@pytest.mark.parametrize("how", ["forked now", "forked before the plan", "one worker died"])
+@pytest.mark.parametrize("how", ["forked now", "forked before the plan", "the worker died"])
 def test_figures_in_workers_match_those_rendered_here(
     plan: Plan, tmp_path: Path, caplog: pytest.LogCaptureFixture, how: str
 ) -> None:
     # Forked beside this process (seeing the plan) or before the plan (receiving it pickled,
-    # without its dynamics tables), the workers render the same bytes as this process does;
-    # a worker that died leaves its figures to this process, with a warning.
+    # without its dynamics tables, and forking itself), the workers render the same bytes as
+    # this process does; a worker that died leaves the figures to this process, with a
+    # warning.
     traj = plan.sample(RATE)
     (tmp_path / "here").mkdir()
     (tmp_path / "there").mkdir()
     here = figure_jobs.write_figures(plan, traj, tmp_path / "here", workers=1)
-    workers = 2 if how == "forked now" else figure_jobs.start_workers(2)
-    if how == "one worker died":
-        workers[0]._proc.kill()
-        workers[0]._proc.join()
+    workers = 2 if how == "forked now" else figure_jobs.FigureWorker(2)
+    if how == "the worker died":
+        workers.worker._proc.kill()
+        workers.worker._proc.join()
     with caplog.at_level(logging.INFO, logger="planner.forked"):
         job = figure_jobs.start_figures(plan, traj, tmp_path / "there", workers)
-        assert len(job.calls) == 2 and all(call.forked for _, call in job.calls)
+        assert all(call.forked for _, call in job.calls)
         there = job.result()
-    if how == "one worker died":
+    if how == "the worker died":
         assert "running here" in caplog.text
     else:
         assert "running here" not in caplog.text  # the workers rendered them all
