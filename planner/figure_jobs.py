@@ -56,7 +56,7 @@ def _warm() -> None:
     That is the plotting stack and the modules the plan's pickle names, so that unpickling
     it imports nothing.
     """
-    os.nice(19)  # behind the plan, which has a core to itself only if these yield theirs
+    os.nice(19)  # the lowest priority: the plan's process keeps its core
     for name in ("planner.plots", "planner.bound", "planner.simulate", "planner.verify",
                  "planner.solve"):
         importlib.import_module(name)
