@@ -654,6 +654,8 @@ def machine() -> list[tuple[str, str]]:
         ("RAM", f"{int(mem.group(1)) / 2**20:.1f} GiB" if mem else "?"),
         ("OS", f"{osname.group(1) if osname else platform.system()} (kernel {platform.release()})"),
         ("Python", platform.python_version()),
+        ("bytecode cache", "off (PYTHONDONTWRITEBYTECODE is set): each process compiles the "
+         "planner's modules from source" if sys.flags.dont_write_bytecode else "on"),
     ]
     for pkg in PACKAGES:
         try:
