@@ -69,19 +69,24 @@ def _render(plan: Plan, traj: Trajectory, out_dir: Path, names: list[str]) -> li
     return plots.render(plan, traj, out_dir, names)
 
 
+def _collect(calls: list[tuple[list[str], ForkedCall]]) -> list[Path]:
+    """The files of each group's call, in FIGURES order; every call is closed."""
+    files: dict[str, Path] = {}
+    try:
+        for names, call in calls:
+            files.update(zip(names, call.result(), strict=True))
+    finally:
+        for _, call in calls:
+            call.close()
+    return [files[name] for name in FIGURES]
+
+
 def _render_groups(plan: Plan, traj: Trajectory, out_dir: Path,
                    parts: list[list[str]]) -> list[Path]:
     """Render the first group here and each other one in a process forked from here."""
-    calls = [ForkedCall(_render, plan, traj, out_dir, names, name="figures")
-             for names in parts[1:]]
-    try:
-        files = dict(zip(parts[0], _render(plan, traj, out_dir, parts[0]), strict=True))
-        for names, call in zip(parts[1:], calls, strict=True):
-            files.update(zip(names, call.result(), strict=True))
-    finally:
-        for call in calls:
-            call.close()
-    return [files[name] for name in FIGURES]
+    return _collect([(names, ForkedCall(_render, plan, traj, out_dir, names,
+                                        fork=False if k == 0 else None, name="figures"))
+                     for k, names in enumerate(parts)])
 
 
 class FigureWorker:
@@ -93,7 +98,7 @@ class FigureWorker:
     others. Only one process imports, the forks inherit what it imported.
 
     Fork it only from a process without other threads at work (planner.forked); where
-    forking is not possible (``forked`` is False) the figures render here.
+    forking is not possible the figures render here.
 
     Args:
         processes: Processes to render in, the worker included (at most the CPU count).
@@ -103,11 +108,6 @@ class FigureWorker:
         self.processes = max(1, min(processes, os.cpu_count() or 1, len(FIGURES)))
         # Not daemonic: a daemonic process may not fork the others.
         self.worker = ForkedWorker(_warm, name="figures", daemon=False)
-
-    @property
-    def forked(self) -> bool:
-        """Whether the worker process runs."""
-        return self.worker.forked
 
     def close(self) -> None:
         """Stop the worker (and the figures it renders, if any)."""
@@ -135,13 +135,7 @@ class FigureJob:
 
     def result(self) -> list[Path]:
         """The PNG files, in FIGURES order (a group whose process failed renders here)."""
-        files: dict[str, Path] = {}
-        try:
-            for names, call in self.calls:
-                files.update(zip(names, call.result(), strict=True))
-        finally:
-            self.close()
-        return [files[name] for name in FIGURES]
+        return _collect(self.calls)
 
     def close(self) -> None:
         """Stop the processes still at work (their figures are dropped)."""
