@@ -447,7 +447,7 @@ def summary(plan: Plan, files: list[Path], rate: float, rows: int, times: dict[s
         )
     lines.append(
         f"times         planning {times['plan']:.1f} s (problem builds {plan.build_time_s:.1f} s, "
-        f"IPOPT {plan.solve_time_s:.1f} s), outputs {times['outputs']:.1f} s, "
+        f"solves {plan.solve_time_s:.1f} s), outputs {times['outputs']:.1f} s, "
         f"total {times['total']:.1f} s"
     )
     lines.append(

@@ -14,7 +14,9 @@ grow linearly with them), whose numeric copies are compiled (planner.codegen).
 
 from __future__ import annotations
 
+import functools
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -381,20 +383,22 @@ class Problem(SampledLimits):
     limit is one row, the quadrature itself.
 
     Attributes (besides :class:`SampledLimits`'):
-        solver: The CasADi ``nlpsol`` (IPOPT).
+        make_solver: Builds the CasADi ``nlpsol`` (IPOPT); :attr:`solver` calls it once, on
+            first use (a solve planner.slp converges needs none).
         lbx, ubx: Bounds of the (scaled) unknowns.
         lbg, ubg: Bounds of the constraints.
         labels: Per constraint row, (name, sample index or -1), to report the worst.
         build_time_s: Time to build (s).
         scales: The unknowns' scales.
         functions: The named CasADi functions (``drive_model``, ``limits_at_sample``,
-            ``point``).
+            ``point``; with the exact sample derivatives also ``jac_g``, the rows and their
+            Jacobian, for planner.slp).
         reporter: The IPOPT iteration callback, if progress is reported.
         keep: The pointwise-limit rows imposed, (limits, K) booleans, or None for all.
         lifted: Whether the unknowns include Γ̂ and E (:func:`lifts`, when it was built).
     """
 
-    solver: Any
+    make_solver: Callable[[], Any]
     lbx: np.ndarray
     ubx: np.ndarray
     lbg: np.ndarray
@@ -406,6 +410,15 @@ class Problem(SampledLimits):
     reporter: Any = None
     keep: np.ndarray | None = None
     lifted: bool = False
+
+    @functools.cached_property
+    def solver(self) -> Any:
+        """The CasADi ``nlpsol`` (IPOPT), built on first use.
+
+        Raises:
+            RuntimeError: CasADi's, if IPOPT rejects an option.
+        """
+        return self.make_solver()
 
     @property
     def n_params(self) -> int:
@@ -622,17 +635,25 @@ def build_problem(
     if report is not None:
         reporter = IterationReporter(w.numel(), lbg, ubg, n, scales.t_f, report)
         opts["iteration_callback"] = reporter
+    functions: dict[str, ca.Function] = {"drive_model": model, "limits_at_sample": per_sample}
+    hess_lag = None
     if EXACT_SAMPLE_DERIVATIVES:
-        opts["jac_g"], opts["hess_lag"] = _exact_derivatives(
+        functions["jac_g"], hess_lag = _exact_derivatives(
             dynamics, w, rows_fn, g_of_phi, phi_sym, lifted, tf, K
         )
-    solver = ca.nlpsol("min_time", "ipopt", {"x": w, "f": tf_hat, "g": g_expr}, opts)
-    point = _point_function(timing, tau, mapped, w_quad, scales, R, lift)
+
+    def make_solver() -> Any:
+        if hess_lag is not None:
+            opts["jac_g"], opts["hess_lag"] = functions["jac_g"], hess_lag()
+        return ca.nlpsol("min_time", "ipopt", {"x": w, "f": tf_hat, "g": g_expr}, opts)
+
+    functions["point"] = _point_function(timing, tau, mapped, w_quad, scales, R, lift)
     return Problem(
-        timing=timing, dynamics=dynamics, tau=tau, limits=limits, rms=rms, solver=solver,
+        timing=timing, dynamics=dynamics, tau=tau, limits=limits, rms=rms,
+        make_solver=make_solver,
         lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, labels=rows.labels,
         build_time_s=time.perf_counter() - start, scales=scales,
-        functions={"drive_model": model, "limits_at_sample": per_sample, "point": point},
+        functions=functions,
         reporter=reporter, keep=None if keep is None else np.asarray(keep, bool), lifted=lift,
     )
 
@@ -661,12 +682,13 @@ EXACT_SAMPLE_DERIVATIVES = True
 def _exact_derivatives(
     dynamics: PathDynamics, w: ca.MX, rows_fn: ca.Function, g_of_phi: ca.MX, phi_sym: ca.MX,
     lifted: ca.MX, tf: ca.MX, K: int,
-) -> tuple[ca.Function, ca.Function]:
-    """``jac_g`` and ``hess_lag`` for nlpsol from the per-sample derivatives.
+) -> tuple[ca.Function, Callable[[], ca.Function]]:
+    """``jac_g`` for nlpsol from the per-sample derivatives, and a maker of ``hess_lag``.
 
     g(w) = G(w, φ(z(w))) with G affine (A = ∂G/∂w, P = ∂G/∂φ constant) and z affine in w
     (Z = ∂z/∂w constant), so ∂g/∂w = A + P (∂φ/∂z) Z and the Lagrangian's Hessian is
-    Zᵀ (Σ_k ∇²_z (ν_k · φ_k)) Z with ν = Pᵀ λ_g (the objective, t̂_f, is linear).
+    Zᵀ (Σ_k ∇²_z (ν_k · φ_k)) Z with ν = Pᵀ λ_g (the objective, t̂_f, is linear). The Hessian
+    is built only for IPOPT (planner.slp needs the Jacobian alone).
     """
     fns = sample_derivatives(dynamics)
     m = phi_sym.size1()
@@ -686,12 +708,15 @@ def _exact_derivatives(
     jac = A + ca.mtimes(ca.mtimes(P, _block_jacobian(jm, K, m)), Z)
     p = ca.MX.sym("p", 0, 1)
     jac_g = ca.Function("jac_g", [w, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])
-    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
-    nu = ca.reshape(ca.mtimes(P.T, lam_g), m, K)
-    hm = mapped("phi_hessian")(*tables, *derivs, nu)
-    hess = ca.triu(ca.mtimes(Z.T, ca.mtimes(_block_hessian(hm, K), Z)))
-    hess_lag = ca.Function("hess_lag", [w, p, lam_f, lam_g], [hess],
+
+    def hess_lag() -> ca.Function:
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
+        nu = ca.reshape(ca.mtimes(P.T, lam_g), m, K)
+        hm = mapped("phi_hessian")(*tables, *derivs, nu)
+        hess = ca.triu(ca.mtimes(Z.T, ca.mtimes(_block_hessian(hm, K), Z)))
+        return ca.Function("hess_lag", [w, p, lam_f, lam_g], [hess],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+
     return jac_g, hess_lag
 
 

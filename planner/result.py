@@ -138,9 +138,10 @@ class Plan:
         path: The path.
         dynamics: The path dynamics tables.
         status: The solver's final status.
-        iterations: Total solver iterations (all refinement rounds).
+        iterations: Total solver iterations over all solves: IPOPT's iterations and
+            planner.slp's LP steps.
         build_time_s: Time spent building problems (s).
-        solve_time_s: Time spent in the solver (s).
+        solve_time_s: Time spent in the solvers, IPOPT and planner.slp (s).
         samples: Constraint samples of the last problem.
         limits: Per limit, its peak, margin and whether active (dense-grid check).
         history: Per refinement round: control points, samples, t_f, iterations, status.

@@ -40,12 +40,15 @@ from planner.problem import (
 )
 from planner.result import LimitResult, Plan
 from planner.robot import Robot
+from planner.slp import solve_slp
 from planner.timing import BSplineTiming, PaperTiming, Timing
 
 log = logging.getLogger(__name__)
 Progress = Callable[[str, dict[str, Any]], None]
-#: IPOPT statuses that mean a (locally) optimal point was found.
-SUCCESS = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
+#: The status of a solve that planner.slp converged.
+SLP_CONVERGED = "SLP_Converged"
+#: Solver statuses that mean a (locally) optimal point was found.
+SUCCESS = {"Solve_Succeeded", "Solved_To_Acceptable_Level", SLP_CONVERGED}
 #: IPOPT options of a re-solve from the primal-dual solution of the same problem with other
 #: bounds (the dense check's tightened samples): start near the end of the barrier path.
 DUAL_WARM_START = {
@@ -344,6 +347,7 @@ class _Solved:
     lam_g: np.ndarray
     lam_x: np.ndarray
     w: np.ndarray
+    basis: Any = None  # planner.slp's last LP basis, for a warm start of the same rows
 
 
 def _solve(
@@ -360,12 +364,17 @@ def _solve(
     duals: _Solved | None = None,
     rms_tighten: np.ndarray | None = None,
     screen: bool = False,
+    slp: bool = False,
 ) -> _Solved:
     """Build and solve one problem; raise SolverError if IPOPT does not converge.
 
     ``ipopt`` options go under the user's (PlanOptions.ipopt wins). ``duals``, a solution of
     a problem with the same samples and unknowns (only bounds changed), starts IPOPT from its
     primal-dual point near the end of the barrier path (DUAL_WARM_START).
+
+    With ``slp`` (a start that meets the limits: a refinement round's, slowed until it does,
+    or the last solve's), sequential linear programming (planner.slp) solves it first; IPOPT
+    solves it from the same start only if that does not converge.
 
     With ``screen``, only the limit rows near their bounds at the start are imposed (SCREEN;
     with ``duals``, also every row its problem imposed). A solution that exceeds a row left
@@ -379,7 +388,7 @@ def _solve(
             t_f0 = feasible_start(probe, x0, t_f0, limit_bound(backoff, tighten))
         _, near = _near_bounds(probe, x0, t_f0)
         keep = (near >= SCREEN) | (False if keep is None else keep)
-    args = (dyn, timing, tau, opts, progress, backoff, ipopt, tighten, rms_tighten)
+    args = (dyn, timing, tau, opts, progress, backoff, ipopt, tighten, rms_tighten, slp)
     solved = _solve_rows(*args, x0, t_f0, duals, keep)
     spent = {"iterations": 0, "build": 0.0, "solve": 0.0}
     for round_ in range(SCREEN_ROUNDS + 1):
@@ -415,12 +424,13 @@ def _solve_rows(
     ipopt: dict[str, Any] | None,
     tighten: np.ndarray | None,
     rms_tighten: np.ndarray | None,
+    slp: bool,
     x0: np.ndarray,
     t_f0: float,
     duals: _Solved | None,
     keep: np.ndarray | None,
 ) -> _Solved:
-    """One build and IPOPT solve of the problem with these limit rows (see :func:`_solve`)."""
+    """One build and solve of the problem with these limit rows (see :func:`_solve`)."""
     report = None if progress is None else (lambda info: progress("solve", info))
     ipopt = {**(ipopt or {}), **(DUAL_WARM_START if duals is not None else {}), **opts.ipopt}
     bad_keys = [k for k in ipopt if not isinstance(k, str)]
@@ -432,25 +442,13 @@ def _solve_rows(
     # The final time's upper bound follows the start: a very slow but feasible plan (tiny
     # limits) may need far more than the default 1e4 s.
     t_f_bounds = (1e-3, max(1e4, 100.0 * float(t_f0)))
-    try:
-        problem = build_problem(
-            dyn, timing, tau, ipopt=ipopt, t_f_bounds=t_f_bounds, report=report, backoff=backoff,
-            t_ref=float(t_f0), tighten=tighten, rms_tighten=rms_tighten, keep=keep,
-        )
-    except RuntimeError as exc:
-        text = str(exc)
-        if "IpoptInterface" not in text and "IPOPT option" not in text:
-            raise
-        marker = "No such IPOPT option: "
-        if marker in text:
-            what = f"'{text.split(marker, 1)[1].split()[0]}' is not an IPOPT option"
-        else:
-            last = [line.strip() for line in text.splitlines() if line.strip()][-1]
-            what = f"IPOPT rejects a name or value ({last.split(': ', 1)[-1]})"
-        raise ConfigError(
-            f"PlanOptions.ipopt = {dict(opts.ipopt)!r}: {what}; check each option's name and "
-            "value against IPOPT's option list (https://coin-or.github.io/Ipopt/OPTIONS.html)"
-        ) from exc
+    problem = build_problem(
+        dyn, timing, tau, ipopt=ipopt, t_f_bounds=t_f_bounds, report=report, backoff=backoff,
+        t_ref=float(t_f0), tighten=tighten, rms_tighten=rms_tighten, keep=keep,
+    )
+    slp = slp and "jac_g" in problem.functions and not problem.lifted
+    if not slp or opts.ipopt:
+        _make_ipopt(problem, opts)  # now, so that a bad option is reported before any solve
     args: dict[str, Any] = {"x0": problem.initial_point(x0, t_f0)}
     if duals is not None:
         # The old solution in this problem's scaling (its t_f scale is this start's t_f, not
@@ -462,6 +460,11 @@ def _solve_rows(
         args.update(x0=problem.initial_point(duals.x, duals.t_f),
                     lam_g0=ratio * problem.duals_from(duals.problem, duals.lam_g),
                     lam_x0=lam_x)
+    if slp:
+        solved = _solve_slp(problem, args["x0"], duals, report)
+        if solved is not None:
+            return solved
+        _make_ipopt(problem, opts)
     start = time.perf_counter()
     try:
         sol = problem.solver(
@@ -496,6 +499,66 @@ def _solve_rows(
     return _Solved(x, t_f, status, int(stats.get("iter_count", 0)), problem.build_time_s,
                    solve_time, problem, np.array(sol["lam_g"]).ravel(),
                    np.array(sol["lam_x"]).ravel(), w)
+
+
+def _make_ipopt(problem: Problem, opts: PlanOptions) -> None:
+    """Build the problem's IPOPT solver (its time counts as building).
+
+    Raises:
+        ConfigError: If IPOPT rejects an option of PlanOptions.ipopt.
+    """
+    start = time.perf_counter()
+    try:
+        problem.solver  # noqa: B018  (built on first use)
+    except RuntimeError as exc:
+        text = str(exc)
+        if "IpoptInterface" not in text and "IPOPT option" not in text:
+            raise
+        marker = "No such IPOPT option: "
+        if marker in text:
+            what = f"'{text.split(marker, 1)[1].split()[0]}' is not an IPOPT option"
+        else:
+            last = [line.strip() for line in text.splitlines() if line.strip()][-1]
+            what = f"IPOPT rejects a name or value ({last.split(': ', 1)[-1]})"
+        raise ConfigError(
+            f"PlanOptions.ipopt = {dict(opts.ipopt)!r}: {what}; check each option's name and "
+            "value against IPOPT's option list (https://coin-or.github.io/Ipopt/OPTIONS.html)"
+        ) from exc
+    problem.build_time_s += time.perf_counter() - start
+
+
+def _solve_slp(problem: Problem, w0: np.ndarray, duals: _Solved | None,
+               report: Callable[[dict[str, Any]], None] | None) -> _Solved | None:
+    """The problem solved by planner.slp from w0, or None if that does not converge.
+
+    ``duals``' LP basis warm-starts the first LP when it has the same rows.
+    """
+    same_rows = (duals is not None and duals.basis is not None
+                 and duals.problem.lbg.size == problem.lbg.size
+                 and np.array_equal(duals.problem.tau, problem.tau)
+                 and _same_keep(duals.problem.keep, problem.keep))
+    t_scale = problem.scales.t_f
+    step_report = None if report is None else (lambda info: report(
+        {"iteration": info["step"], "t_f": info["objective"] * t_scale,
+         "violation": info["violation"]}))
+    start = time.perf_counter()
+    res = solve_slp(problem.functions["jac_g"], np.asarray(w0, dtype=float), problem.lbx,
+                    problem.ubx, problem.lbg, problem.ubg, problem.n_params,
+                    basis=duals.basis if same_rows else None, report=step_report)
+    elapsed = time.perf_counter() - start
+    if not res.ok:
+        log.debug("SLP stopped (%s) after %d steps; IPOPT solves from the same start",
+                  res.status, res.steps)
+        return None
+    x, t_f = problem.split(res.w)
+    return _Solved(x, t_f, SLP_CONVERGED, res.steps, problem.build_time_s, elapsed, problem,
+                   res.lam_g, res.lam_x, res.w, res.basis)
+
+
+def _same_keep(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    """Whether two problems impose the same limit rows."""
+    return (a is None and b is None) or (a is not None and b is not None
+                                         and np.array_equal(a, b))
 
 
 #: A warm-started problem keeps a limit's row at a sample only where the limit reaches this
@@ -665,7 +728,7 @@ def _check_and_fix(
         solved = _solve(dyn, problem.timing, samples, solved.x, solved.t_f, opts, progress,
                         backoff, ipopt=WARM_IPOPT, tighten=tighten,
                         duals=solved if same else None, rms_tighten=rms_tighten,
-                        screen=problem.keep is not None)
+                        screen=problem.keep is not None, slp=True)
         totals["iterations"] += solved.iterations
         totals["build"] += solved.build_time_s
         totals["solve"] += solved.solve_time_s
@@ -800,7 +863,7 @@ def _refine(
         tau = bspline_samples(timing, opts.bspline.samples_per_span)
         try:
             solved = _solve(dyn, timing, tau, x, t_f, opts, progress, ipopt=ipopt,
-                            screen=bool(solutions))
+                            screen=bool(solutions), slp=True)
         except SolverError as exc:
             if not solutions:
                 raise

@@ -60,7 +60,7 @@ log = logging.getLogger("bench")
 ROOT = Path(__file__).resolve().parent.parent
 
 #: Versions reported in the machine table (distribution names).
-PACKAGES = ["numpy", "scipy", "casadi", "pin", "toppra", "ruckig"]
+PACKAGES = ["numpy", "scipy", "casadi", "pin", "toppra", "ruckig", "highspy"]
 #: A case whose first run takes longer than this (s) is not repeated.
 LONG_CASE_S = 60.0
 #: Rail limits: velocity m/s, acceleration m/s², jerk m/s³.
@@ -179,7 +179,7 @@ class StageClock:
         self.events: list[tuple[str, float]] = []
 
     def __call__(self, stage: str, info: dict[str, Any]) -> None:
-        """Record a stage report (``solve`` reports, one per IPOPT iterate, are skipped)."""
+        """Record a stage report (``solve`` reports, one per solver iterate, are skipped)."""
         if stage == "solve":
             return
         if stage == "verify":
@@ -834,8 +834,9 @@ def arms_section(res: Results) -> list[str]:
         table(["robot", "path", "wall s", "first run s", "CPU s", *PHASES[:3], "dense check",
                *PHASES[3:], "runs"],
               [_arm_time_row(a) for a in arms]),
-        "What the plans found (last successful run): final control points, IPOPT iterations "
-        "over all solves (`plan.iterations`), t_f, the lower bound (`plan.lower_bound`), "
+        "What the plans found (last successful run): final control points, solver iterations "
+        "over all solves (`plan.iterations`: IPOPT's iterations and planner.slp's LP steps), "
+        "t_f, the lower bound (`plan.lower_bound`), "
         "`plan.gap` = t_f / bound − 1, what gives the bound (`plan.bound.source`), "
         "the active limits the bound does not model (`plan.uncertified_active`) and the "
         "number of `plan.warnings`.",

@@ -25,7 +25,7 @@ from conftest import (
 
 from planner.errors import ConfigError, InfeasibleError, SolverError
 from planner.robot import load_robot
-from planner.solve import BSplineOptions, PaperOptions, PlanOptions, plan
+from planner.solve import SUCCESS, BSplineOptions, PaperOptions, PlanOptions, plan
 
 #: Small but complete settings: refinement 12 → 19 → 33 control points, dense check, verify.
 QUICK = {"bspline": BSplineOptions(control_points=12, max_control_points=40), "lower_bound": False}
@@ -52,7 +52,7 @@ def test_plan_passes_the_independent_dense_check(scara_plan):
         assert value <= 1e-9, name
     for lim in v.limits:
         assert lim.peak <= lim.bound * (1 + 1e-6), lim.name
-    assert scara_plan.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    assert scara_plan.status in SUCCESS
 
 
 def test_rest_to_rest_in_joint_and_cartesian_space(scara_plan, scara):
@@ -276,7 +276,12 @@ def test_infeasible_at_rest_names_joint_and_gamma(tmp_path):
     assert err.value.where["gamma"] in (0.0, pytest.approx(robot.path_config["gamma_end"]))
 
 
-def test_solver_failure_raises_with_status_and_worst(scara, scara_path, scara_dyn):
+def test_solver_failure_raises_with_status_and_worst(scara, scara_path, scara_dyn,
+                                                    monkeypatch):
+    from planner import slp
+
+    # SLP solves first: one LP step cannot converge, so IPOPT (two iterations) fails.
+    monkeypatch.setattr(slp, "MAX_STEPS", 1)
     opts = PlanOptions(ipopt={"max_iter": 2}, **QUICK)
     with pytest.raises(SolverError, match=r"Maximum_Iterations_Exceeded.*worst constraint") as err:
         plan(scara, scara_path, opts, dynamics=scara_dyn)
