@@ -30,7 +30,7 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 #: Largest number of LP steps; a warm start takes a handful.
-MAX_STEPS = 30
+MAX_STEPS = 20
 #: Initial trust region, in the scaled unknowns (timing parameters / γ_f, t_f / t_ref).
 TRUST_START = 0.1
 #: Largest row violation of a converged solution (IPOPT's constr_viol_tol in the problems).

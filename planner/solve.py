@@ -348,6 +348,29 @@ class _Solved:
     lam_x: np.ndarray
     w: np.ndarray
     basis: Any = None  # planner.slp's last LP basis, for a warm start of the same rows
+    slp: str | None = None  # planner.slp's status, if it was tried
+
+
+#: A plan stops trying planner.slp first after this many solves it did not converge (an
+#: optimum that is no vertex, such as one an RMS limit shapes, takes IPOPT anyway).
+SLP_FAILURES = 2
+
+
+@dataclass
+class SlpUse:
+    """Whether a plan's solves go to planner.slp first: until it has failed SLP_FAILURES times."""
+
+    failures: int = 0
+
+    @property
+    def enabled(self) -> bool:
+        """Whether to try planner.slp first."""
+        return self.failures < SLP_FAILURES
+
+    def record(self, solved: _Solved) -> None:
+        """Count a solve that planner.slp was tried on and did not converge."""
+        if solved.slp is not None and solved.status != SLP_CONVERGED:
+            self.failures += 1
 
 
 def _solve(
@@ -460,8 +483,9 @@ def _solve_rows(
         args.update(x0=problem.initial_point(duals.x, duals.t_f),
                     lam_g0=ratio * problem.duals_from(duals.problem, duals.lam_g),
                     lam_x0=lam_x)
+    slp_status = None
     if slp:
-        solved = _solve_slp(problem, args["x0"], duals, report)
+        solved, slp_status = _solve_slp(problem, args["x0"], duals, report)
         if solved is not None:
             return solved
         _make_ipopt(problem, opts)
@@ -498,7 +522,7 @@ def _solve_rows(
         )
     return _Solved(x, t_f, status, int(stats.get("iter_count", 0)), problem.build_time_s,
                    solve_time, problem, np.array(sol["lam_g"]).ravel(),
-                   np.array(sol["lam_x"]).ravel(), w)
+                   np.array(sol["lam_x"]).ravel(), w, slp=slp_status)
 
 
 def _make_ipopt(problem: Problem, opts: PlanOptions) -> None:
@@ -528,8 +552,8 @@ def _make_ipopt(problem: Problem, opts: PlanOptions) -> None:
 
 
 def _solve_slp(problem: Problem, w0: np.ndarray, duals: _Solved | None,
-               report: Callable[[dict[str, Any]], None] | None) -> _Solved | None:
-    """The problem solved by planner.slp from w0, or None if that does not converge.
+               report: Callable[[dict[str, Any]], None] | None) -> tuple[_Solved | None, str]:
+    """The problem solved by planner.slp from w0 (None if it does not converge), its status.
 
     ``duals``' LP basis warm-starts the first LP when it has the same rows.
     """
@@ -549,10 +573,10 @@ def _solve_slp(problem: Problem, w0: np.ndarray, duals: _Solved | None,
     if not res.ok:
         log.debug("SLP stopped (%s) after %d steps; IPOPT solves from the same start",
                   res.status, res.steps)
-        return None
+        return None, res.status
     x, t_f = problem.split(res.w)
     return _Solved(x, t_f, SLP_CONVERGED, res.steps, problem.build_time_s, elapsed, problem,
-                   res.lam_g, res.lam_x, res.w, res.basis)
+                   res.lam_g, res.lam_x, res.w, res.basis, res.status), res.status
 
 
 def _same_keep(a: np.ndarray | None, b: np.ndarray | None) -> bool:
@@ -658,6 +682,7 @@ def _check_and_fix(
     opts: PlanOptions,
     progress: Progress | None,
     make_tau: Callable[[np.ndarray | None], np.ndarray] | None = None,
+    slp_use: SlpUse | None = None,
 ) -> tuple[_Solved, list[LimitResult], dict[str, float]]:
     """Dense-grid check; where a limit is exceeded between samples, fix it and re-solve.
 
@@ -728,7 +753,10 @@ def _check_and_fix(
         solved = _solve(dyn, problem.timing, samples, solved.x, solved.t_f, opts, progress,
                         backoff, ipopt=WARM_IPOPT, tighten=tighten,
                         duals=solved if same else None, rms_tighten=rms_tighten,
-                        screen=problem.keep is not None, slp=True)
+                        screen=problem.keep is not None,
+                        slp=slp_use is not None and slp_use.enabled)
+        if slp_use is not None:
+            slp_use.record(solved)
         totals["iterations"] += solved.iterations
         totals["build"] += solved.build_time_s
         totals["solve"] += solved.solve_time_s
@@ -840,7 +868,7 @@ def _with_knots(timing: BSplineTiming, new: np.ndarray) -> BSplineTiming:
 
 def _refine(
     dyn: PathDynamics, opts: PlanOptions, progress: Progress | None, profile: Any | None,
-    warnings: list[str],
+    warnings: list[str], slp_use: SlpUse,
 ) -> tuple[list[_Solved], list[dict[str, Any]], dict[str, float]]:
     """Solve, split the spans where resolution pays, re-solve warm; every solution kept.
 
@@ -863,7 +891,7 @@ def _refine(
         tau = bspline_samples(timing, opts.bspline.samples_per_span)
         try:
             solved = _solve(dyn, timing, tau, x, t_f, opts, progress, ipopt=ipopt,
-                            screen=bool(solutions), slp=True)
+                            screen=bool(solutions), slp=slp_use.enabled)
         except SolverError as exc:
             if not solutions:
                 raise
@@ -871,6 +899,7 @@ def _refine(
                             f"({exc.status}); kept the plan of {len(solutions)} rounds")
             log.warning("%s", warnings[-1])
             break
+        slp_use.record(solved)
         solutions.append(solved)
         totals["iterations"] += solved.iterations
         totals["build"] += solved.build_time_s
@@ -908,13 +937,14 @@ def _plan_bspline(
     Raises:
         SolverError: If no candidate passes (the fastest one's failure).
     """
-    solutions, history, totals = _refine(dyn, opts, progress, profile, warnings)
+    slp_use = SlpUse()
+    solutions, history, totals = _refine(dyn, opts, progress, profile, warnings, slp_use)
     candidates = sorted(solutions, key=lambda s: s.t_f)
     first_error: SolverError | None = None
     for i, best in enumerate(candidates):
         best_timing = best.problem.timing
         try:
-            final, limits, more = _check_and_fix(dyn, best, opts, progress)
+            final, limits, more = _check_and_fix(dyn, best, opts, progress, slp_use=slp_use)
         except SolverError as exc:
             result: Plan | SolverError = exc
         else:

@@ -154,3 +154,22 @@ def test_no_solver_thread_outlives_a_solve() -> None:
     before = _native_threads()
     res = solve_slp(jac_g, np.array([0.3, 30.0]), lbx, ubx, np.zeros(2), np.full(2, np.inf), 1)
     assert res.ok and _native_threads() == before
+
+
+def test_a_plan_stops_trying_slp_after_it_keeps_failing() -> None:
+    from types import SimpleNamespace
+
+    from planner.solve import SLP_FAILURES, SlpUse
+
+    use = SlpUse()
+    converged = SimpleNamespace(slp="converged", status=SLP_CONVERGED)
+    ipopt_alone = SimpleNamespace(slp=None, status="Solve_Succeeded")
+    fell_back = SimpleNamespace(slp="max_steps", status="Solve_Succeeded")
+    for solved in (converged, ipopt_alone, converged):
+        use.record(solved)
+    assert use.enabled and use.failures == 0
+    for _ in range(SLP_FAILURES - 1):
+        use.record(fell_back)
+        assert use.enabled
+    use.record(fell_back)
+    assert not use.enabled
