@@ -291,13 +291,18 @@ def _block_jacobian(jm: ca.MX, K: int, m: int) -> ca.MX:
     z_all = [γ-derivatives of every sample (4K, sample-major), t_f]; φ stacked per sample.
     """
     lifted_cols, tf_cols = _block_columns(K)
+    nz = ca.vertcat(ca.vec(jm[:, lifted_cols]), ca.vec(jm[:, tf_cols]))
+    return ca.MX(_block_jacobian_sparsity(K, m), nz)
+
+
+@functools.lru_cache(maxsize=16)
+def _block_jacobian_sparsity(K: int, m: int) -> ca.Sparsity:
+    """The pattern of :func:`_block_jacobian` (the same for every problem of K samples)."""
     # Column 4k + r holds sample k's m rows; the last (t_f) column every row.
     rows = np.concatenate([np.repeat(np.arange(K * m).reshape(K, 1, m), 4, axis=1).ravel(),
                            np.arange(K * m)])
     colind = np.concatenate([np.arange(4 * K + 1) * m, [5 * K * m]])
-    sp = ca.Sparsity(K * m, 4 * K + 1, colind.tolist(), rows.tolist())
-    nz = ca.vertcat(ca.vec(jm[:, lifted_cols]), ca.vec(jm[:, tf_cols]))
-    return ca.MX(sp, nz)
+    return ca.Sparsity(K * m, 4 * K + 1, colind.tolist(), rows.tolist())
 
 
 def _block_hessian(hm: ca.MX, K: int) -> ca.MX:

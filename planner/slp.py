@@ -84,6 +84,7 @@ class _LinearProgram:
 
     def __init__(self, c: np.ndarray, m: int) -> None:
         self.c, self.m = c, m
+        self.pattern: tuple[Any, np.ndarray, np.ndarray] | None = None  # J's, and its CSC
         self.highs = highspy.Highs()
         self.highs.setOptionValue("output_flag", False)
         # One thread: HiGHS would otherwise start a worker thread that outlives the solve,
@@ -105,6 +106,10 @@ class _LinearProgram:
         """
         n = self.c.size
         sp = J.sparsity()
+        if self.pattern is None or sp != self.pattern[0]:
+            # Every linearisation of a solve has the same sparsity: convert it once.
+            self.pattern = (sp, np.asarray(sp.colind(), dtype=np.int32),
+                            np.asarray(sp.row(), dtype=np.int32))
         lp = highspy.HighsLp()
         lp.num_col_, lp.num_row_ = n, self.m
         lp.col_cost_ = self.c
@@ -115,8 +120,7 @@ class _LinearProgram:
         a = lp.a_matrix_
         a.format_ = highspy.MatrixFormat.kColwise
         a.num_col_, a.num_row_ = n, self.m
-        a.start_ = np.asarray(sp.colind(), dtype=np.int32)
-        a.index_ = np.asarray(sp.row(), dtype=np.int32)
+        a.start_, a.index_ = self.pattern[1], self.pattern[2]
         a.value_ = np.asarray(J.nonzeros(), dtype=float)
         h = self.highs
         h.passModel(lp)
