@@ -153,7 +153,8 @@ def solve_slp(
 
     Args:
         jac_g: ``jac_g(w, p) -> (g, ∂g/∂w)``, the problem's own (nlpsol's ``jac_g`` form).
-        w0: The start (scaled unknowns), within [lbx, ubx], best one that meets the rows.
+        w0: The start (scaled unknowns) in [lbx, ubx]; one that meets the rows (or
+            nearly: an LP that cannot restore them within the trust region fails).
         lbx: Lower bounds on w.
         ubx: Upper bounds on w.
         lbg: Lower bounds on the rows.
