@@ -124,15 +124,44 @@ def measure(fn: Callable[[], Any], repeat: int, label: str,
     """Run fn up to `repeat` times; once only if the first run exceeds LONG_CASE_S or stop()."""
     runs = Runs()
     for i in range(repeat):
-        cpu0, wall0 = time.process_time(), time.perf_counter()
-        value = fn()
-        runs.wall.append(time.perf_counter() - wall0)
-        runs.cpu.append(time.process_time() - cpu0)
-        runs.values.append(value)
-        log.info("%s: run %d/%d %.2f s", label, i + 1, repeat, runs.wall[-1])
-        if runs.wall[0] > LONG_CASE_S or stop(value):
+        if not _timed(runs, fn, f"{label}: run {i + 1}/{repeat}") or stop(runs.values[-1]):
             break
     return runs
+
+
+def _timed(runs: Runs, fn: Callable[[], Any], label: str) -> bool:
+    """One run of fn into runs; False once the first run has exceeded LONG_CASE_S."""
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    value = fn()
+    runs.wall.append(time.perf_counter() - wall0)
+    runs.cpu.append(time.process_time() - cpu0)
+    runs.values.append(value)
+    log.info("%s %.2f s", label, runs.wall[-1])
+    return runs.wall[0] <= LONG_CASE_S
+
+
+def interleaved(fn: Callable[[], Any], peer: Callable[[Any], Callable[[], Any]], repeat: int,
+                peer_runs: int, label: str, stop: Callable[[Any], bool]) -> tuple[Runs, Runs]:
+    """fn's runs (as :func:`measure`) with the peer's spread between them.
+
+    After each run of fn that gives a value (``stop`` false), a share of the peer's
+    ``peer_runs`` runs on ``peer(value)``, so that both medians see the same phases of a
+    machine whose speed drifts over minutes; what is left of them runs at the end.
+    """
+    runs, peers = Runs(), Runs()
+    done = None
+    per = -(-peer_runs // max(repeat, 1))
+    for i in range(repeat):
+        more = _timed(runs, fn, f"{label}: run {i + 1}/{repeat}")
+        if not stop(runs.values[-1]):
+            done = runs.values[-1]
+            for _ in range(min(per, peer_runs - len(peers.wall))):
+                _timed(peers, peer(done), f"{label} peer: run {len(peers.wall) + 1}/{peer_runs}")
+        if not more or stop(runs.values[-1]):
+            break
+    while done is not None and len(peers.wall) < peer_runs:
+        _timed(peers, peer(done), f"{label} peer: run {len(peers.wall) + 1}/{peer_runs}")
+    return runs, peers
 
 
 def machine_busy_s() -> float:
@@ -473,11 +502,14 @@ def arm_result(name: str, robot: planner.Robot, cfg: Config, rail: float | None,
                path: Any | None = None) -> ArmResult:
     """Section 1 (and 4) for one robot: default plan(), then toppra (and Ruckig) on its path."""
     label = path_label(robot) if path is None else f"{path.kind}, {path.gamma_end:.4g} {path.unit}"
-    out = ArmResult(name, label, plan_runs(robot, planner.PlanOptions(), cfg.repeat, name, path))
-    done = ok_plan(out.plans)
-    if done is not None:
-        out.toppra = measure(lambda: toppra_once(robot, done.dynamics), cfg.toppra_runs,
-                             f"{name} toppra")
+    # toppra runs between the plans (on the dynamics of the plan before), not after them all.
+    plans, peers = interleaved(
+        lambda: plan_once(robot, planner.PlanOptions(), path),
+        lambda run: lambda: toppra_once(robot, run.plan.dynamics),
+        cfg.repeat, cfg.toppra_runs, f"{name} plan()", stop=lambda run: run.plan is None)
+    out = ArmResult(name, label, plans)
+    if ok_plan(out.plans) is not None:
+        out.toppra = peers
     if rail is not None:
         out.ruckig = ruckig_rail(rail)
     return out
@@ -850,7 +882,9 @@ def arms_section(res: Results) -> list[str]:
         "`pinocchio.rnea` on `robot.model`, rotor inertia included as armature; no dry "
         "friction), `TOPPRA(..., solver_wrapper='seidel')` on a uniform grid of "
         f"{TOPPRA_GRID} points, `compute_parameterization(0, 0)`. The time covers building the "
-        f"constraints and the algorithm and the solve; median of {tp_runs} runs. Its t_f is "
+        f"constraints and the algorithm and the solve; median of {tp_runs} runs, spread "
+        "between the plan() runs (after each, on its tables) so that both see the same phases "
+        "of a machine whose speed drifts. Its t_f is "
         "that of the profile on the grid. It ignores the limits toppra has no constraint for "
         "(jerk, voltage, current rate, RMS current, friction and contact), so its t_f is "
         "neither a plan nor a bound of this problem. Ratios: median plan() wall time, and "
