@@ -398,7 +398,6 @@ class Problem(SampledLimits):
         functions: The named CasADi functions (``drive_model``, ``limits_at_sample``,
             ``point``; with the exact sample derivatives also ``jac_g``, the rows and their
             Jacobian, for planner.slp).
-        reporter: The IPOPT iteration callback, if progress is reported.
         keep: The pointwise-limit rows imposed, (limits, K) booleans, or None for all.
         lifted: Whether the unknowns include Γ̂ and E (:func:`lifts`, when it was built).
     """
@@ -412,7 +411,6 @@ class Problem(SampledLimits):
     build_time_s: float
     scales: Scales
     functions: dict[str, ca.Function] = field(default_factory=dict)
-    reporter: Any = None
     keep: np.ndarray | None = None
     lifted: bool = False
 
@@ -589,11 +587,6 @@ def build_problem(
     # The γ-derivatives at the samples: unknowns of their own (lifted), or B x itself.
     lifted = lifted_hat * ca.DM(scales.lifted) if lift else gam_k
     model, per_sample = sample_functions(dynamics)
-    # IPOPT differentiates the rows itself unless it gets their exact derivatives.
-    mapped = _mapped(dynamics, K, numeric=EXACT_SAMPLE_DERIVATIVES)
-    phi_vals = ca.vertcat(*mapped(
-        lifted[0, :], lifted[1, :], lifted[2, :], lifted[3, :], ca.repmat(tf, 1, K)
-    ))
     w_quad = quadrature_weights(tau)
     L = len(limits)
     # The rows are affine in w and in the per-sample values φ = (limits; RMS integrands): built
@@ -626,7 +619,6 @@ def build_problem(
     w = ca.vertcat(x_hat, tf_hat, ca.vec(lifted_hat), ca.vec(running))
     g_of_phi = ca.vertcat(*rows.exprs)
     rows_fn = ca.Function("rows", [w, phi_sym], [g_of_phi], ["w", "phi"], ["g"])
-    g_expr = rows_fn(w, phi_vals)
     lbx, ubx = _variable_bounds(timing, scales, K_lifted, R, t_f_bounds,
                                 _rms_bound(backoff, rms_tighten, R))
     lbg, ubg = rows.bounds()
@@ -636,10 +628,6 @@ def build_problem(
                             "no_nlp_grad": True, "calc_lam_p": False}
     if ipopt:
         opts["ipopt"].update(ipopt)
-    reporter = None
-    if report is not None:
-        reporter = IterationReporter(w.numel(), lbg, ubg, n, scales.t_f, report)
-        opts["iteration_callback"] = reporter
     functions: dict[str, ca.Function] = {"drive_model": model, "limits_at_sample": per_sample}
     hess_lag = None
     if EXACT_SAMPLE_DERIVATIVES:
@@ -648,18 +636,29 @@ def build_problem(
         )
 
     def make_solver() -> Any:
+        # Only IPOPT needs the rows as one expression, its Hessian and its progress callback.
+        # IPOPT differentiates the rows itself unless it gets their exact derivatives.
+        mapped = _mapped(dynamics, K, numeric=EXACT_SAMPLE_DERIVATIVES)
+        phi_vals = ca.vertcat(*mapped(
+            lifted[0, :], lifted[1, :], lifted[2, :], lifted[3, :], ca.repmat(tf, 1, K)
+        ))
+        if report is not None:
+            opts["iteration_callback"] = IterationReporter(w.numel(), lbg, ubg, n, scales.t_f,
+                                                           report)
         if hess_lag is not None:
             opts["jac_g"], opts["hess_lag"] = functions["jac_g"], hess_lag()
-        return ca.nlpsol("min_time", "ipopt", {"x": w, "f": tf_hat, "g": g_expr}, opts)
+        return ca.nlpsol("min_time", "ipopt", {"x": w, "f": tf_hat, "g": rows_fn(w, phi_vals)},
+                         opts)
 
-    functions["point"] = _point_function(timing, tau, mapped, w_quad, scales, R, lift)
+    functions["point"] = _point_function(timing, tau, _mapped(dynamics, K) if lift else None,
+                                         w_quad, scales, R, lift)
     return Problem(
         timing=timing, dynamics=dynamics, tau=tau, limits=limits, rms=rms,
         make_solver=make_solver,
         lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, labels=rows.labels,
         build_time_s=time.perf_counter() - start, scales=scales,
         functions=functions,
-        reporter=reporter, keep=None if keep is None else np.asarray(keep, bool), lifted=lift,
+        keep=None if keep is None else np.asarray(keep, bool), lifted=lift,
     )
 
 
@@ -751,10 +750,13 @@ def _variable_bounds(
 
 
 def _point_function(
-    timing: Timing, tau: np.ndarray, mapped: ca.Function, w_quad: np.ndarray, scales: Scales,
-    R: int, lift: bool = True,
+    timing: Timing, tau: np.ndarray, mapped: ca.Function | None, w_quad: np.ndarray,
+    scales: Scales, R: int, lift: bool = True,
 ) -> ca.Function:
-    """``point(x, t_f) -> w``: the scaled unknowns consistent with (x, t_f) in physical units."""
+    """``point(x, t_f) -> w``: the scaled unknowns consistent with (x, t_f) in physical units.
+
+    ``mapped``, the per-sample limits over the samples, is needed only when ``lift``.
+    """
     K = tau.size
     x, tf = ca.MX.sym("x", timing.n_params), ca.MX.sym("t_f")
     if not lift:
