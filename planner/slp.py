@@ -199,14 +199,11 @@ def solve_slp(
             return result(True, "converged", step + 1)
         rho = max(rho, PENALTY_MARGIN * float(np.max(np.abs(y), initial=0.0)))
         predicted = -float(c @ d) + rho * float(h0.sum())
+        merit = _merit(w, g, objective, rho, lbg, ubg)
         trial = w + d
         g_t, J_t = _rows(jac_g, trial, none)
-        if np.all(np.isfinite(g_t)):
-            actual = (w[objective] + rho * h0.sum()) - (trial[objective]
-                                                       + rho * violation(g_t, lbg, ubg).sum())
-        else:
-            actual = -np.inf
-        if actual < ARMIJO * predicted and np.all(np.isfinite(g_t)):
+        actual = merit - _merit(trial, g_t, objective, rho, lbg, ubg)
+        if -np.inf < actual < ARMIJO * predicted:
             # Second-order correction: the same LP with the rows shifted by what the
             # linearisation missed at the trial point (their curvature along d).
             shift = g_t - g - np.asarray(J @ d, dtype=float).ravel()
@@ -215,14 +212,11 @@ def solve_slp(
                                              np.minimum(ubx - w, radius))
             simplex += its
             if status == "optimal":
-                trial2 = w + d2
-                g_2, J_2 = _rows(jac_g, trial2, none)
-                if np.all(np.isfinite(g_2)):
-                    actual2 = (w[objective] + rho * h0.sum()) - (
-                        trial2[objective] + rho * violation(g_2, lbg, ubg).sum())
-                    if actual2 >= ARMIJO * predicted:
-                        trial, g_t, J_t, actual = trial2, g_2, J_2, actual2
-                        size = float(np.max(np.abs(d2), initial=0.0))
+                g_2, J_2 = _rows(jac_g, w + d2, none)
+                actual2 = merit - _merit(w + d2, g_2, objective, rho, lbg, ubg)
+                if actual2 >= ARMIJO * predicted:
+                    trial, g_t, J_t, actual = w + d2, g_2, J_2, actual2
+                    size = float(np.max(np.abs(d2), initial=0.0))
         if actual >= ARMIJO * predicted:
             w, g, J = trial, g_t, J_t
             if size >= 0.9 * radius and actual >= 0.75 * predicted:
@@ -241,6 +235,14 @@ def solve_slp(
         if radius < STEP_TOL:
             return result(False, "trust_region", step + 1)
     return result(False, "max_steps", MAX_STEPS)
+
+
+def _merit(w: np.ndarray, g: np.ndarray, objective: int, rho: float, lbg: np.ndarray,
+           ubg: np.ndarray) -> float:
+    """The l1 merit w[objective] + ρ Σ violation (inf where the rows are not finite)."""
+    if not np.all(np.isfinite(g)):
+        return np.inf
+    return float(w[objective]) + rho * float(violation(g, lbg, ubg).sum())
 
 
 def _rows(jac_g: ca.Function, w: np.ndarray, p: ca.DM) -> tuple[np.ndarray, ca.DM]:
