@@ -17,6 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from planner import joint_paths
@@ -30,6 +31,7 @@ from planner.kinematics import IKOptions, solve_joint_path
 from planner.limits import ACTIVE_MARGIN, Dropped, check_at_rest
 from planner.paths import Path, make_path
 from planner.problem import (
+    IPOPT_DEFAULTS,
     Problem,
     SampledLimits,
     build_problem,
@@ -456,12 +458,6 @@ def _solve_rows(
     """One build and solve of the problem with these limit rows (see :func:`_solve`)."""
     report = None if progress is None else (lambda info: progress("solve", info))
     ipopt = {**(ipopt or {}), **(DUAL_WARM_START if duals is not None else {}), **opts.ipopt}
-    bad_keys = [k for k in ipopt if not isinstance(k, str)]
-    if bad_keys:
-        raise ConfigError(
-            f"PlanOptions.ipopt: option name {bad_keys[0]!r} is not a string; give IPOPT "
-            "options by name (see https://coin-or.github.io/Ipopt/OPTIONS.html)"
-        )
     # The final time's upper bound follows the start: a very slow but feasible plan (tiny
     # limits) may need far more than the default 1e4 s.
     t_f_bounds = (1e-3, max(1e4, 100.0 * float(t_f0)))
@@ -470,8 +466,8 @@ def _solve_rows(
         t_ref=float(t_f0), tighten=tighten, rms_tighten=rms_tighten, keep=keep,
     )
     slp = slp and "jac_g" in problem.functions and not problem.lifted
-    if not slp or opts.ipopt:
-        _make_ipopt(problem, opts)  # now, so that a bad option is reported before any solve
+    if not slp:
+        _make_ipopt(problem, opts)
     args: dict[str, Any] = {"x0": problem.initial_point(x0, t_f0)}
     if duals is not None:
         # The old solution in this problem's scaling (its t_f scale is this start's t_f, not
@@ -525,15 +521,43 @@ def _solve_rows(
                    np.array(sol["lam_x"]).ravel(), w, slp=slp_status)
 
 
+def check_ipopt_options(opts: PlanOptions) -> None:
+    """Reject PlanOptions.ipopt before any work, as IPOPT itself does (on a one-line NLP).
+
+    Each solve's own IPOPT is built only if it needs one (planner.slp converges most), so
+    the user's options are checked once, here.
+
+    Raises:
+        ConfigError: If an option name is not a string, or IPOPT rejects a name or value.
+    """
+    bad_keys = [k for k in opts.ipopt if not isinstance(k, str)]
+    if bad_keys:
+        raise ConfigError(
+            f"PlanOptions.ipopt: option name {bad_keys[0]!r} is not a string; give IPOPT "
+            "options by name (see https://coin-or.github.io/Ipopt/OPTIONS.html)"
+        )
+    if opts.ipopt:
+        x = ca.MX.sym("x")
+        _ipopt_built(lambda: ca.nlpsol("ipopt_options", "ipopt", {"x": x, "f": x**2},
+                                       {"print_time": False,
+                                        "ipopt": {**IPOPT_DEFAULTS, **opts.ipopt}}), opts)
+
+
 def _make_ipopt(problem: Problem, opts: PlanOptions) -> None:
     """Build the problem's IPOPT solver (its time counts as building).
 
     Raises:
-        ConfigError: If IPOPT rejects an option of PlanOptions.ipopt.
+        ConfigError: If IPOPT rejects an option (see :func:`check_ipopt_options`).
     """
     start = time.perf_counter()
+    _ipopt_built(lambda: problem.solver, opts)
+    problem.build_time_s += time.perf_counter() - start
+
+
+def _ipopt_built(build: Callable[[], Any], opts: PlanOptions) -> Any:
+    """``build()``, with IPOPT's rejection of an option raised as a ConfigError."""
     try:
-        problem.solver  # noqa: B018  (built on first use)
+        return build()
     except RuntimeError as exc:
         text = str(exc)
         if "IpoptInterface" not in text and "IPOPT option" not in text:
@@ -548,7 +572,6 @@ def _make_ipopt(problem: Problem, opts: PlanOptions) -> None:
             f"PlanOptions.ipopt = {dict(opts.ipopt)!r}: {what}; check each option's name and "
             "value against IPOPT's option list (https://coin-or.github.io/Ipopt/OPTIONS.html)"
         ) from exc
-    problem.build_time_s += time.perf_counter() - start
 
 
 def _solve_slp(problem: Problem, w0: np.ndarray, duals: _Solved | None,
@@ -1093,6 +1116,7 @@ def plan(
     """
     opts = options or PlanOptions()
     opts.check()
+    check_ipopt_options(opts)
     path = path or default_path(robot)
     dyn = dynamics or prepare(robot, path, opts, progress)
     check_at_rest(dyn.tables, dyn.robot, dyn.gamma)

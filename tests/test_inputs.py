@@ -198,6 +198,12 @@ def test_unknown_ipopt_option() -> None:
         plan(robot, options=PlanOptions(ipopt={"bogus_opt": 1}, **FAST))
 
 
+def test_ipopt_option_names_must_be_strings() -> None:
+    robot = load_robot(DATA / "slider.yaml")
+    with raises(ConfigError, "PlanOptions.ipopt", "7", "is not a string", "OPTIONS.html"):
+        plan(robot, options=PlanOptions(ipopt={7: 1}, **FAST))
+
+
 def test_invalid_ipopt_value() -> None:
     robot = load_robot(DATA / "slider.yaml")
     with raises(ConfigError, "PlanOptions.ipopt", "max_iter", "IPOPT rejects", "OPTIONS.html"):
