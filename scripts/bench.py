@@ -122,11 +122,7 @@ class Runs:
 def measure(fn: Callable[[], Any], repeat: int, label: str,
             stop: Callable[[Any], bool] = lambda _: False) -> Runs:
     """Run fn up to `repeat` times; once only if the first run exceeds LONG_CASE_S or stop()."""
-    runs = Runs()
-    for i in range(repeat):
-        if not _timed(runs, fn, f"{label}: run {i + 1}/{repeat}") or stop(runs.values[-1]):
-            break
-    return runs
+    return interleaved(fn, None, repeat, 0, label, stop)[0]
 
 
 def _timed(runs: Runs, fn: Callable[[], Any], label: str) -> bool:
@@ -140,8 +136,9 @@ def _timed(runs: Runs, fn: Callable[[], Any], label: str) -> bool:
     return runs.wall[0] <= LONG_CASE_S
 
 
-def interleaved(fn: Callable[[], Any], peer: Callable[[Any], Callable[[], Any]], repeat: int,
-                peer_runs: int, label: str, stop: Callable[[Any], bool]) -> tuple[Runs, Runs]:
+def interleaved(fn: Callable[[], Any], peer: Callable[[Any], Callable[[], Any]] | None,
+                repeat: int, peer_runs: int, label: str,
+                stop: Callable[[Any], bool]) -> tuple[Runs, Runs]:
     """fn's runs (as :func:`measure`) with the peer's spread between them.
 
     After each run of fn that gives a value (``stop`` false), a share of the peer's
@@ -150,17 +147,21 @@ def interleaved(fn: Callable[[], Any], peer: Callable[[Any], Callable[[], Any]],
     """
     runs, peers = Runs(), Runs()
     done = None
+
+    def run_peer() -> None:
+        _timed(peers, peer(done), f"{label} peer: run {len(peers.wall) + 1}/{peer_runs}")
+
     per = -(-peer_runs // max(repeat, 1))
     for i in range(repeat):
         more = _timed(runs, fn, f"{label}: run {i + 1}/{repeat}")
         if not stop(runs.values[-1]):
             done = runs.values[-1]
             for _ in range(min(per, peer_runs - len(peers.wall))):
-                _timed(peers, peer(done), f"{label} peer: run {len(peers.wall) + 1}/{peer_runs}")
+                run_peer()
         if not more or stop(runs.values[-1]):
             break
     while done is not None and len(peers.wall) < peer_runs:
-        _timed(peers, peer(done), f"{label} peer: run {len(peers.wall) + 1}/{peer_runs}")
+        run_peer()
     return runs, peers
 
 
