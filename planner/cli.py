@@ -136,8 +136,8 @@ def build_parser() -> Parser:
         "--method",
         choices=METHODS,
         default="bspline",
-        help="timing family: a B-spline refined until converged (default), or the paper's "
-        "blend of four polynomials (Eq. 22-27)",
+        help="timing family: a B-spline refined until converged (default), the paper's "
+        "blend of four polynomials (Eq. 22-27), or a time density over the path (path)",
     )
     p.add_argument(
         "--nodes",

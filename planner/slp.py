@@ -148,6 +148,7 @@ def solve_slp(
     objective: int,
     basis: Any = None,
     report: Callable[[dict[str, Any]], None] | None = None,
+    max_steps: int | None = None,
 ) -> SlpResult:
     """Minimise w[objective] subject to lbg <= g(w) <= ubg and lbx <= w <= ubx, from w0.
 
@@ -163,6 +164,7 @@ def solve_slp(
         basis: A HiGHS basis of the same rows and unknowns to warm-start the first LP.
         report: Called with {step, objective, violation} at the start (step 0) and after
             each accepted step.
+        max_steps: Largest number of LP steps (default MAX_STEPS, for warm starts).
 
     Returns:
         The result; ``ok`` False when it did not converge (the caller falls back).
@@ -186,7 +188,8 @@ def solve_slp(
     if report is not None:
         report({"step": 0, "objective": float(w[objective]),
                 "violation": float(violation(g, lbg, ubg).max(initial=0.0))})
-    for step in range(MAX_STEPS):
+    max_steps = MAX_STEPS if max_steps is None else max_steps
+    for step in range(max_steps):
         status, d, y, z, its = lp.solve(J, lbg - g, ubg - g, np.maximum(lbx - w, -radius),
                                         np.minimum(ubx - w, radius))
         simplex += its
@@ -227,14 +230,15 @@ def solve_slp(
                 report({"step": step + 1, "objective": float(w[objective]),
                         "violation": float(violation(g, lbg, ubg).max(initial=0.0))})
             continue
-        if predicted <= MODEL_TOL * (1.0 + abs(w[objective])) \
+        if -float(c @ d) <= MODEL_TOL * (1.0 + abs(w[objective])) \
                 and h0.max(initial=0.0) <= VIOLATION_TOL:
-            # What is left to gain is below the merit's round-off: this is the vertex.
+            # What is left to gain is below the objective's round-off, and what is left of the
+            # violation within tolerance (the LP's own): this is the vertex.
             return result(True, "converged", step + 1)
         radius = 0.25 * size
         if radius < STEP_TOL:
             return result(False, "trust_region", step + 1)
-    return result(False, "max_steps", MAX_STEPS)
+    return result(False, "max_steps", max_steps)
 
 
 def _merit(w: np.ndarray, g: np.ndarray, objective: int, rho: float, lbg: np.ndarray,

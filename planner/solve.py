@@ -29,6 +29,7 @@ from planner.golden import golden_maxima
 from planner.joint_paths import JointSpacePath
 from planner.kinematics import IKOptions, solve_joint_path
 from planner.limits import ACTIVE_MARGIN, Dropped, check_at_rest
+from planner.path_domain import solve_density
 from planner.paths import Path, make_path
 from planner.problem import (
     IPOPT_DEFAULTS,
@@ -144,11 +145,31 @@ class PaperOptions:
 
 
 @dataclass
+class DensityOptions:
+    """Options of the path-domain method (``PlanOptions.density``, planner.path_domain).
+
+    Attributes:
+        coefficients: Coefficients of the time-density spline (uniform knots in s).
+        nodes_per_coefficient: Uniform constraint nodes per coefficient (the exchange of
+            peaks adds more where the limits peak between them).
+    """
+
+    coefficients: int = 80
+    nodes_per_coefficient: int = 6
+
+    def check(self) -> None:
+        """Raise ConfigError on the first option out of range."""
+        _check_integer(self, "density.", "coefficients", 8, "the time density's coefficients")
+        _check_integer(self, "density.", "nodes_per_coefficient", 2,
+                       "the constraint nodes per density coefficient")
+
+
+@dataclass
 class PlanOptions:
     """Options of :func:`plan`: the pipeline's, then each timing method's own.
 
     Attributes:
-        method: ``bspline`` (default) or ``paper`` (a key of METHODS).
+        method: ``bspline`` (default), ``paper`` or ``density`` (a key of METHODS).
         nodes: γ nodes of the joint path and dynamics tables.
         check_factor: The dense check uses this many times more samples than the problem.
         feasibility_tolerance: Largest relative limit excess accepted on the dense grid.
@@ -161,6 +182,7 @@ class PlanOptions:
             (planner.simulate) and report how far the motion strays from the plan.
         bspline: The B-spline method's options.
         paper: The paper method's options.
+        density: The path-domain (time density) method's options.
     """
 
     method: str = "bspline"
@@ -174,6 +196,7 @@ class PlanOptions:
     simulate: bool = True
     bspline: BSplineOptions = field(default_factory=BSplineOptions)
     paper: PaperOptions = field(default_factory=PaperOptions)
+    density: DensityOptions = field(default_factory=DensityOptions)
 
     def check(self) -> None:
         """Reject inconsistent options with a clear message (the value, valid range, default).
@@ -187,12 +210,14 @@ class PlanOptions:
         _check_integer(self, "", "nodes", 50, "the number of γ nodes")
         _check_integer(self, "", "check_factor", 2, "the dense check's refinement factor")
         _check_integer(self, "", "max_check_rounds", 0, "the dense check's rounds")
-        for name, kind in (("bspline", BSplineOptions), ("paper", PaperOptions)):
+        for name, kind in (("bspline", BSplineOptions), ("paper", PaperOptions),
+                           ("density", DensityOptions)):
             if not isinstance(getattr(self, name), kind):
                 raise ConfigError(f"PlanOptions.{name} = {getattr(self, name)!r}: give a "
                                   f"{kind.__name__}")
         self.bspline.check()
         self.paper.check()
+        self.density.check()
         tol = self.feasibility_tolerance
         if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 0 < tol < 1:
             raise ConfigError(
@@ -351,6 +376,16 @@ class _Solved:
     w: np.ndarray
     basis: Any = None  # planner.slp's last LP basis, for a warm start of the same rows
     slp: str | None = None  # planner.slp's status, if it was tried
+
+    @property
+    def timing(self) -> Timing:
+        """The family solved."""
+        return self.problem.timing
+
+    @property
+    def samples(self) -> int:
+        """Constraint samples of the solve."""
+        return self.problem.tau.size
 
 
 #: A plan stops trying planner.slp first after this many solves it did not converge (an
@@ -1038,6 +1073,24 @@ def _plan_paper_method(
     return result
 
 
+def _plan_density_method(
+    dyn: PathDynamics, opts: PlanOptions, progress: Progress | None, profile: Any | None,
+    warnings: list[str], accept: Callable[[dict], Plan | SolverError],
+) -> Plan:
+    """The path-domain family (planner.path_domain), verified (a single candidate)."""
+    start = time.perf_counter()
+    solved, limits, history = solve_density(
+        dyn, opts.density.coefficients, opts.density.nodes_per_coefficient, profile,
+        opts.check_factor, opts.max_check_rounds, progress)
+    solve_t = sum(h["solve_time_s"] for h in history)
+    result = accept({"solved": solved, "limits": limits, "history": history,
+                     "iterations": solved.iterations,
+                     "build": time.perf_counter() - start - solve_t, "solve": solve_t})
+    if isinstance(result, SolverError):
+        raise result
+    return result
+
+
 @dataclass(frozen=True)
 class Method:
     """How one timing family plans (a value of METHODS).
@@ -1058,6 +1111,7 @@ class Method:
 METHODS: dict[str, Method] = {
     "bspline": Method(_plan_bspline, uses_profile=True),
     "paper": Method(_plan_paper_method, uses_profile=False),
+    "density": Method(_plan_density_method, uses_profile=True),
 }
 
 
@@ -1198,11 +1252,11 @@ def _verified_plan(
     progress: Progress | None, out: dict,
 ) -> Plan | SolverError:
     """The Plan of a checked solution, verified independently (or the verification's error)."""
-    solved: _Solved = out["solved"]
+    solved = out["solved"]  # a _Solved, or planner.path_domain's DensitySolution
     result = Plan(
         method=opts.method,
         t_f=solved.t_f,
-        timing=solved.problem.timing,
+        timing=solved.timing,
         params=solved.x,
         robot=robot,
         path=path,
@@ -1211,7 +1265,7 @@ def _verified_plan(
         iterations=out["iterations"],
         build_time_s=out["build"],
         solve_time_s=out["solve"],
-        samples=solved.problem.tau.size,
+        samples=solved.samples,
         limits=out["limits"],
         history=out["history"],
     )

@@ -10,8 +10,10 @@ callback that timestamps its stages) or a peer library on the same input. It mea
 3. the SCARA's cost growth with the path (spiral length, a line, an arc) and the node count;
 4. joint-space paths against toppra: its own problem (speed and acceleration only) and the
    UR5 through five configurations under all its limits;
-5. peak memory (tracemalloc of one SCARA ``plan()``, max RSS after each section);
-6. the SCARA main job from the command line, as the README runs it (a fresh process each);
+5. the time-domain B-spline against the path-domain density (planner.path_domain) at equal
+   gap;
+6. peak memory (tracemalloc of one SCARA ``plan()``, max RSS after each section);
+7. the SCARA main job from the command line, as the README runs it (a fresh process each);
 
 and writes BENCHMARKS.md (``--out``) with the machine, the load, one table per measurement and
 a short reading generated from the numbers. ``--repeat N`` repetitions (default 3) give
@@ -54,7 +56,7 @@ import planner
 from planner import codegen
 from planner.bound import TablePath, profile_time
 from planner.joint_paths import read_csv
-from planner.solve import BSplineOptions, default_path
+from planner.solve import BSplineOptions, DensityOptions, default_path
 
 log = logging.getLogger("bench")
 ROOT = Path(__file__).resolve().parent.parent
@@ -419,6 +421,8 @@ class Config:
     toppra_runs: int
     memory_options: planner.PlanOptions
     memory_label: str
+    families: list[tuple[str, str]] = field(default_factory=list)
+    densities: list[int] = field(default_factory=list)
 
 
 def make_config(quick: bool, repeat: int) -> Config:
@@ -430,9 +434,10 @@ def make_config(quick: bool, repeat: int) -> Config:
                       planner.PlanOptions(nodes=801, simulate=False,
                                           bspline=BSplineOptions(max_control_points=20)),
                       "PlanOptions(nodes=801, bspline=BSplineOptions(max_control_points=20), "
-                      "simulate=False)")
+                      "simulate=False)", [arms[0]], [40])
     return Config(False, repeat, arms, 10.0, [0.05, 0.1, 1.0, 10.0, 100.0, 250.0],
-                  [1001, 2001, 4001], 5, planner.PlanOptions(), "default PlanOptions()")
+                  [1001, 2001, 4001], 5, planner.PlanOptions(), "default PlanOptions()",
+                  [*arms, ("rail 1 m", "")], [40, 80])
 
 
 @dataclass
@@ -458,6 +463,17 @@ class CaseResult:
 
 
 @dataclass
+class FamilyResult:
+    """Section 5, one case and timing family: plan() runs, and Ruckig's optimum on a rail."""
+
+    case: str
+    family: str
+    size: int
+    plans: Runs
+    ruckig: RuckigResult | None = None
+
+
+@dataclass
 class Results:
     """Everything measured, for the report."""
 
@@ -475,6 +491,7 @@ class Results:
     scara: list[CaseResult] = field(default_factory=list)
     scara_nodes: list[CaseResult] = field(default_factory=list)
     joint: list[ArmResult] = field(default_factory=list)
+    families: list[FamilyResult] = field(default_factory=list)
     tracemalloc_peak_mib: float = float("nan")
     tracemalloc_wall_s: float = float("nan")
     rss_mib: dict[str, float] = field(default_factory=dict)
@@ -483,7 +500,7 @@ class Results:
 
 @dataclass
 class CliResult:
-    """Section 6: the main job's wall time (s) per fresh process, and its report's times."""
+    """Section 7: the main job's wall time (s) per fresh process, and its report's times."""
 
     command: list[str]
     first_s: float
@@ -567,8 +584,27 @@ def run_scara(cfg: Config, tmp: Path) -> tuple[list[CaseResult], list[CaseResult
     return variants, sorted(nodes, key=lambda c: c.value)
 
 
+def run_families(cfg: Config, tmp: Path) -> list[FamilyResult]:
+    """Section 5: the B-spline (default) and the path-domain density at several sizes."""
+    out = []
+    for name, yml in cfg.families:
+        rail = name.startswith("rail")
+        d = float(name.split()[1]) if rail else 0.0
+        robot = rail_robot(tmp, d) if rail else planner.load_robot(ROOT / yml)
+        rk = ruckig_rail(d) if rail else None
+        runs = plan_runs(robot, planner.PlanOptions(simulate=False), cfg.repeat,
+                         f"{name} bspline")
+        p = ok_plan(runs)
+        out.append(FamilyResult(name, "bspline", n_ctrl(p) if p else 0, runs, rk))
+        for n in cfg.densities:
+            opts = planner.PlanOptions(method="density", simulate=False, density=DensityOptions(n))
+            out.append(FamilyResult(name, "density", n, plan_runs(robot, opts, cfg.repeat,
+                                                                  f"{name} density {n}"), rk))
+    return out
+
+
 def run_memory(cfg: Config, res: Results) -> None:
-    """Section 5: tracemalloc peak of one SCARA plan() (last: tracing slows allocations)."""
+    """Section 6: tracemalloc peak of one SCARA plan() (last: tracing slows allocations)."""
     scara = planner.load_robot(ROOT / "robots" / "scara.yaml")
     tracemalloc.start()
     t0 = time.perf_counter()
@@ -581,7 +617,7 @@ def run_memory(cfg: Config, res: Results) -> None:
     tracemalloc.stop()
 
 
-#: Section 6: the README's main job (its output folder is set per run), and its runs after
+#: Section 7: the README's main job (its output folder is set per run), and its runs after
 #: the first (at least; a run takes a few seconds).
 CLI_COMMAND = ["scripts/plan.py", "robots/scara.urdf", "--html"]
 CLI_RUNS = 5
@@ -597,7 +633,7 @@ def cli_once(out: Path, env: dict[str, str]) -> tuple[float, dict[str, Any]]:
 
 
 def run_cli(cfg: Config, tmp: Path) -> CliResult:
-    """Section 6: the first run with an empty cache of compiled functions, then the rest."""
+    """Section 7: the first run with an empty cache of compiled functions, then the rest."""
     env = {**os.environ, codegen.ENV_CACHE: str(tmp / "cli-compiled")}
     res = CliResult(CLI_COMMAND, float("nan"), [], [], [])
     try:
@@ -632,8 +668,10 @@ def run_benchmarks(cfg: Config) -> Results:
         res.rss_mib["3. SCARA cost growth"] = max_rss_mib()
         res.joint = run_joint_paths(cfg)
         res.rss_mib["4. joint paths vs toppra"] = max_rss_mib()
+        res.families = run_families(cfg, tmp)
+        res.rss_mib["5. timing families"] = max_rss_mib()
         run_memory(cfg, res)
-        res.rss_mib["5. tracemalloc plan()"] = max_rss_mib()
+        res.rss_mib["6. tracemalloc plan()"] = max_rss_mib()
         res.cli = run_cli(cfg, tmp)
         if cache_before is None:
             del os.environ[codegen.ENV_CACHE]
@@ -960,10 +998,44 @@ def scara_section(res: Results) -> list[str]:
     ]
 
 
-def memory_section(res: Results) -> list[str]:
-    """Section 5: tracemalloc peak and max RSS."""
+def _family_row(f: FamilyResult) -> list[str]:
+    p, runs = ok_plan(f.plans), f.plans
+    size = f"{f.size} CP" if f.family == "bspline" else f"{f.size} coefficients"
+    if p is None:
+        return [f.case, f.family, size, failed(runs), *["–"] * 7, str(runs.n)]
+    rk = pct(p.t_f / f.ruckig.duration - 1) if f.ruckig else "–"
+    return [f.case, f.family, size, f"{p.t_f:.6g}", pct(p.gap), rk, str(p.samples),
+            str(p.iterations), fmt(phase(runs, "optimisation")), fmt(runs.wall_s),
+            "yes" if p.verification is not None and p.verification.ok else "no", str(runs.n)]
+
+
+def families_section(res: Results) -> list[str]:
+    """Section 5: the time-domain B-spline against the path-domain density."""
     return [
-        "## 5. Peak memory",
+        "## 5. Timing families: the time-domain B-spline against a path-domain density",
+        "The same cases planned by the default `bspline` method (the time-domain B-spline: "
+        "knots in τ = t/t_f, samples that move along the path with the solution, refined "
+        "where the bound's profile shows the plan losing time) and by the `density` method "
+        "(planner.path_domain: a time density T(s) = dt/ds, a cubic B-spline on uniform "
+        "knots, over the fixed rest-to-rest map γ = γ_f P₇(s), constraints at fixed nodes in "
+        "s, 6 per coefficient, so their tables are looked up once; peaks between nodes are "
+        "located and added as nodes until all are met; each solve by planner.slp from the "
+        "bound's profile slowed until it meets the limits). `plan(robot, options="
+        "PlanOptions(method=..., simulate=False, density=DensityOptions(n)), progress=cb)`; both "
+        "verified by planner.verify. *samples* = `plan.samples` (constraint samples or nodes "
+        "of the last solve); *optimisation* as in section 1 (for `density`: its solves and "
+        "exchange rounds).",
+        table(["case", "family", "size", "t_f s", "gap", "gap to Ruckig", "samples",
+               "iterations", "optimisation s", "plan() s", "verified", "runs"],
+              [_family_row(f) for f in res.families]),
+        *warning_notes([(f"{f.case} {f.family} {f.size}", f.plans) for f in res.families]),
+    ]
+
+
+def memory_section(res: Results) -> list[str]:
+    """Section 6: tracemalloc peak and max RSS."""
+    return [
+        "## 6. Peak memory",
         f"tracemalloc peak of one SCARA `plan()` ({res.config.memory_label}, tabulation "
         f"included), run last: **{res.tracemalloc_peak_mib:.1f} MiB** of Python-level "
         "allocations (numpy arrays included; CasADi's, IPOPT's and Pinocchio's C++ heaps are "
@@ -977,10 +1049,10 @@ def memory_section(res: Results) -> list[str]:
 
 
 def cli_section(res: Results) -> list[str]:
-    """Section 6: the main job from the command line."""
+    """Section 7: the main job from the command line."""
     c = res.cli
     head = [
-        "## 6. The SCARA main job from the command line",
+        "## 7. The SCARA main job from the command line",
         f"`python {' '.join(c.command)}` as the README runs it (with `--quiet` and an `--out` "
         "folder of its own), each run a fresh process: plan, verify, bound, simulate, and "
         "write the CSV, the report, the five figures and the playback page. *wall* is the "
@@ -1122,8 +1194,28 @@ def reading(res: Results) -> list[str]:
     """A short reading of the numbers, generated from them."""
     mem = (f"**Memory:** tracemalloc peak {res.tracemalloc_peak_mib:.1f} MiB for one SCARA "
            f"plan(); max RSS {max(res.rss_mib.values(), default=float('nan')):.0f} MiB.")
-    return ["## Reading", *_reading_arms(res), *_reading_rails(res), *_reading_scara(res), mem,
-            *_reading_cli(res), _reading_load(res)]
+    return ["## Reading", *_reading_arms(res), *_reading_rails(res), *_reading_scara(res),
+            *_reading_families(res), mem, *_reading_cli(res), _reading_load(res)]
+
+
+def _reading_families(res: Results) -> list[str]:
+    """Per case: the B-spline's optimisation time and gap against the path family's."""
+    parts = []
+    for case in dict.fromkeys(f.case for f in res.families):
+        rows = [(f, ok_plan(f.plans)) for f in res.families if f.case == case]
+        base = next(((f, p) for f, p in rows if f.family == "bspline" and p is not None), None)
+        if base is None:
+            continue
+        t0 = phase(base[0].plans, "optimisation")
+        others = [f"{f.size} coefficients {pct(p.gap)} in "
+                  f"{ratio(phase(f.plans, 'optimisation'), t0):.2g}× the time"
+                  for f, p in rows if f.family == "density" and p is not None]
+        parts.append(f"{case}: B-spline {pct(base[1].gap)} in {t0:.3g} s; path "
+                     + (", ".join(others) or "failed"))
+    if not parts:
+        return []
+    return ["**Timing families** (gap to the bound, optimisation time against the "
+            "B-spline's): " + "; ".join(parts) + "."]
 
 
 def _reading_cli(res: Results) -> list[str]:
@@ -1139,7 +1231,7 @@ def build_report(res: Results, argv: list[str]) -> str:
     """The BENCHMARKS.md text."""
     parts = [*header(res, argv), *machine_section(res), *arms_section(res),
              *rails_section(res), *scara_section(res), *joint_section(res),
-             *memory_section(res), *cli_section(res), *reading(res)]
+             *families_section(res), *memory_section(res), *cli_section(res), *reading(res)]
     return "\n\n".join(parts) + "\n"
 
 
