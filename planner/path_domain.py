@@ -40,7 +40,7 @@ from planner.golden import golden_maxima
 from planner.limits import Limit, pointwise_limits, rms_limits
 from planner.problem import numeric_limits_at_sample, sample_derivatives
 from planner.result import LimitResult
-from planner.slp import solve_slp
+from planner.slp import CONVERGED, solve_slp
 from planner.timing import Timing
 
 log = logging.getLogger(__name__)
@@ -284,7 +284,7 @@ class DensitySolution:
     Attributes:
         x: Density coefficients (s).
         t_f: Motion time (s).
-        status: planner.slp's status.
+        status: ``SLP_Converged`` (planner.slp.CONVERGED).
         iterations: LP steps.
         timing: The family.
         samples: Nodes of the last solve.
@@ -495,7 +495,7 @@ def solve_density(
         log.info("path domain round %d: t_f %.9g s on %d nodes, %d peaks over, %d LP steps",
                  round_, timing.total(c), nodes.size, new.size, res.steps)
         if new.size == 0 and not rms_over.any():
-            solution = DensitySolution(c, timing.total(c), res.status, iterations, timing,
+            solution = DensitySolution(c, timing.total(c), CONVERGED, iterations, timing,
                                        nodes.size)
             return solution, check.results(c, grid, mag, rms), history
         if round_ >= 1 and worst - share < SMALL_EXCESS:

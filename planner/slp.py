@@ -29,6 +29,8 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
+#: The status a plan reports for a solve that planner.slp converged.
+CONVERGED = "SLP_Converged"
 #: Largest number of LP steps; a warm start takes a handful.
 MAX_STEPS = 20
 #: Initial trust region, in the scaled unknowns (timing parameters / γ_f, t_f / t_ref).

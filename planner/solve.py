@@ -43,13 +43,13 @@ from planner.problem import (
 )
 from planner.result import LimitResult, Plan
 from planner.robot import Robot
-from planner.slp import solve_slp
+from planner.slp import CONVERGED, solve_slp
 from planner.timing import BSplineTiming, PaperTiming, Timing
 
 log = logging.getLogger(__name__)
 Progress = Callable[[str, dict[str, Any]], None]
 #: The status of a solve that planner.slp converged.
-SLP_CONVERGED = "SLP_Converged"
+SLP_CONVERGED = CONVERGED
 #: Solver statuses that mean a (locally) optimal point was found.
 SUCCESS = {"Solve_Succeeded", "Solved_To_Acceptable_Level", SLP_CONVERGED}
 #: IPOPT options of a re-solve from the primal-dual solution of the same problem with other

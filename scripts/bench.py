@@ -437,7 +437,7 @@ def make_config(quick: bool, repeat: int) -> Config:
                       "simulate=False)", [arms[0]], [40])
     return Config(False, repeat, arms, 10.0, [0.05, 0.1, 1.0, 10.0, 100.0, 250.0],
                   [1001, 2001, 4001], 5, planner.PlanOptions(), "default PlanOptions()",
-                  [*arms, ("rail 1 m", "")], [40, 80])
+                  [*arms, ("rail 0.1 m", ""), ("rail 250 m", "")], [40, 80])
 
 
 @dataclass
