@@ -15,6 +15,7 @@ infeasible path) or an output that cannot be written; 3 the optimiser failed (So
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import logging
 import math
@@ -27,7 +28,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from planner import export, figure_jobs
+from planner import codegen, export, figure_jobs
 from planner.errors import ConfigError, PlannerError, SolverError
 from planner.joint_paths import read_csv
 from planner.result import Plan, Trajectory
@@ -593,11 +594,36 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line.
 
     Args:
-        argv: The arguments (default: ``sys.argv[1:]``).
+        argv: The arguments (default: ``sys.argv[1:]``, and then this is the program: it
+            ends the process itself, see :func:`_end_process`).
 
     Returns:
         The exit code (see the module docstring).
     """
+    program = argv is None
+    code = _main(argv)
+    if program:
+        _end_process(code)
+    return code
+
+
+def _end_process(code: int) -> None:
+    """End the process with ``code`` at once, without the interpreter's teardown.
+
+    Everything is written, closed and flushed by now; the teardown would only free every
+    CasADi, Pinocchio and numpy object one by one. A compiler still running is stopped (its
+    library is not needed), as the teardown would.
+    """
+    codegen.abandon_running()
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):  # a reader gone, or a stream closed
+            stream.flush()
+    os._exit(code)
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    """:func:`main`, up to the exit code."""
     program = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
     if program:

@@ -34,6 +34,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import weakref
 from pathlib import Path
 
 import casadi as ca
@@ -162,6 +163,7 @@ class Compilation:
         self._proc = subprocess.Popen([*self.cc, *self.flags, str(src), "-o", str(self._out)],
                                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                       text=True)
+        _running.add(self)
 
     def ready(self) -> bool:
         """Whether :meth:`result` would return at once (no compiler still running)."""
@@ -214,9 +216,18 @@ class Compilation:
 
     def _cleanup(self) -> None:
         """Remove the compiler's temporary folder, if any."""
+        _running.discard(self)
         if self._tmp is not None:
             self._tmp.cleanup()
             self._tmp = None
+
+    def abandon(self) -> None:
+        """Stop a compiler still running and remove its folder (its library is not needed)."""
+        if self._proc is not None and os.getpid() == self._pid:
+            self._proc.kill()
+            self._proc.communicate()
+            self._proc = None
+        self._cleanup()
 
     def _fail(self, exc: BaseException) -> ca.Function:
         """Warn once why, and settle for the interpreted function."""
@@ -225,6 +236,20 @@ class Compilation:
                    f"is slower; set {ENV_SWITCH}=0 to skip compiling, or check {self.lib.parent}")
         self._done = self.fn
         return self.fn
+
+
+#: Compilations whose compiler may still be running (see :func:`abandon_running`).
+_running: weakref.WeakSet[Compilation] = weakref.WeakSet()
+
+
+def abandon_running() -> None:
+    """Stop every compiler still running and remove its folder, before a process exits.
+
+    What the interpreter's own exit would do (the folders' finalizers remove them under the
+    compilers), for a process that ends without it (os._exit).
+    """
+    for job in list(_running):
+        job.abandon()
 
 
 def _check_same(fn: ca.Function, ext: ca.Function) -> None:

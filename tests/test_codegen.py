@@ -185,3 +185,22 @@ def test_companions_are_compiled_and_checked_with_the_function(cache: Path) -> N
                                np.array(jac([0.3, -0.7], 0)), rtol=0, atol=1e-15)
     with pytest.raises(ValueError, match="level"):
         codegen.Compilation(fn, level="-O3")
+
+
+def test_abandon_running_stops_the_compiler_and_removes_its_folder(
+    cache: Path, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    # What a process ending with os._exit does first (planner.cli): a compiler still running
+    # is stopped and its folder in the cache removed, as the interpreter's teardown would.
+    slow = tmp_path / "slow-cc"
+    slow.write_text("#!/bin/sh\nsleep 60\n")
+    slow.chmod(0o755)
+    monkeypatch.setenv("CC", str(slow))
+    x = ca.SX.sym("x", 2)
+    job = codegen.Compilation(ca.Function("abandoned_probe", [x], [ca.cos(x)], ["x"], ["y"]))
+    proc, folder = job._proc, Path(job._tmp.name)
+    assert proc is not None and proc.poll() is None and folder.exists()
+    codegen.abandon_running()
+    assert proc.poll() is not None  # stopped, not left to run for a minute
+    assert not folder.exists() and not job.lib.exists()
+    assert job not in codegen._running
