@@ -51,15 +51,16 @@ def groups(count: int) -> list[list[str]]:
 
 
 def _warm() -> None:
-    """In a worker, while the plan is made: import what rendering will need.
+    """In a worker, while the plan is made: import and warm up what rendering will need.
 
     That is the plotting stack and the modules the plan's pickle names, so that unpickling
-    it imports nothing.
+    it imports nothing, and a first small figure drawn (planner.plots.warm_up).
     """
     os.nice(19)  # the lowest priority: the plan's process keeps its core
     for name in ("planner.plots", "planner.bound", "planner.simulate", "planner.verify",
                  "planner.solve"):
         importlib.import_module(name)
+    importlib.import_module("planner.plots").warm_up()  # fonts and caches, for every fork
 
 
 def _render(plan: Plan, traj: Trajectory, out_dir: Path, names: list[str]) -> list[Path]:

@@ -474,6 +474,24 @@ def _makers() -> dict[str, Callable[[Plan, Trajectory, Path], Path]]:
             "cartesian.png": cartesian_figure, "drives.png": drives_figure}
 
 
+def warm_up() -> None:
+    """Draw a small figure with text and lines into memory, and drop it.
+
+    The first figure a process draws also loads the fonts, builds the glyph and text-layout
+    caches and starts the PNG encoder; a worker that does this while the plan is made
+    (planner.figure_jobs) leaves the real figures only their own drawing.
+    """
+    fig, axes = _figure(1, 2, 3.0, 2.0)
+    for ax in axes[0]:
+        ax.plot([0.0, 1.0], [0.0, 1.0], label="warm-up")
+        ax.set_title("Warm-up")
+        ax.set_ylabel("y (rad/s²)")
+        ax.set_xlabel("t (s)")
+        ax.legend(loc="upper left")
+    fig.suptitle("warm-up")
+    fig.savefig(io.BytesIO(), format="png", dpi=DPI)
+
+
 def render(plan: Plan, traj: Trajectory, out_dir: Path, names: list[str]) -> list[Path]:
     """Render the named figures of a plan into a folder, here.
 
