@@ -9,7 +9,9 @@ conditions (monotone control points for the B-spline; for a family that is lifte
 
 Everything is a named CasADi Function; IPOPT gets exact derivatives, assembled from those of
 the per-sample model (one SX function mapped over the samples, so that size and build time
-grow linearly with them), whose numeric copies are compiled (planner.codegen).
+grow linearly with them), whose numeric copies are compiled (planner.codegen). IPOPT's
+problem is built only when a solve needs it: planner.slp evaluates the same rows and their
+Jacobian in numpy (planner.numeric_rows) from the same per-sample model.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from planner import backend, codegen
 from planner.chain import chain_of
 from planner.dynamics import PathDynamics, evaluate
 from planner.limits import Limit, pointwise_limits, rms_limits
+from planner.numeric_rows import NumericRows
 from planner.timing import Timing, sparse_dm
 
 
@@ -396,8 +399,8 @@ class Problem(SampledLimits):
         build_time_s: Time to build (s).
         scales: The unknowns' scales.
         functions: The named CasADi functions (``drive_model``, ``limits_at_sample``,
-            ``point``; with the exact sample derivatives also ``jac_g``, the rows and their
-            Jacobian, for planner.slp).
+            ``point``) and, unlifted, ``jac_g``: the rows and their Jacobian in numpy
+            (planner.numeric_rows.NumericRows), for planner.slp.
         keep: The pointwise-limit rows imposed, (limits, K) booleans, or None for all.
         lifted: Whether the unknowns include Γ̂ and E (:func:`lifts`, when it was built).
     """
@@ -483,15 +486,20 @@ IPOPT_DEFAULTS: dict[str, Any] = {
 
 
 class _Rows:
-    """Constraint rows with their bounds and labels, collected in order."""
+    """Constraint rows with their bounds and labels, collected in order.
+
+    Each row block's expression comes from a function, called only when IPOPT's problem is
+    built (planner.slp needs the bounds alone).
+    """
 
     def __init__(self) -> None:
-        self.exprs: list[Any] = []
+        self.exprs: list[Callable[[], Any]] = []
         self.lo: list[np.ndarray] = []
         self.hi: list[np.ndarray] = []
         self.labels: list[tuple[str, int]] = []
 
-    def add(self, expr: Any, lo: Any, hi: Any, names: list[tuple[str, int]]) -> None:
+    def add(self, expr: Callable[[], Any], lo: Any, hi: Any,
+            names: list[tuple[str, int]]) -> None:
         self.exprs.append(expr)
         self.lo.append(np.broadcast_to(lo, (len(names),)).astype(float))
         self.hi.append(np.broadcast_to(hi, (len(names),)).astype(float))
@@ -499,6 +507,11 @@ class _Rows:
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return np.concatenate(self.lo), np.concatenate(self.hi)
+
+
+def _linear_rows(con: Any, x_hat: ca.MX, scale: float) -> ca.MX:
+    """A family's linear condition on the scaled parameters: matrix x̂ + offset / scale."""
+    return ca.mtimes(sparse_dm(con.matrix), x_hat) + ca.DM(con.offset) / scale
 
 
 def problem_scales(timing: Timing, tau: np.ndarray, t_ref: float) -> Scales:
@@ -583,42 +596,48 @@ def build_problem(
     lifted_hat = ca.MX.sym("gamma_samples", 4, K_lifted)
     running = ca.MX.sym("rms_running", R, K_lifted)
     x, tf = x_hat * scales.params, tf_hat * scales.t_f
-    gam_k = ca.horzcat(*timing.derivatives(x, tau)).T  # (4, K), affine in x
-    # The γ-derivatives at the samples: unknowns of their own (lifted), or B x itself.
-    lifted = lifted_hat * ca.DM(scales.lifted) if lift else gam_k
+
+    @functools.cache
+    def gam_k() -> ca.MX:
+        return ca.horzcat(*timing.derivatives(x, tau)).T  # (4, K), affine in x
+
+    def lifted() -> ca.MX:
+        # The γ-derivatives at the samples: unknowns of their own (lifted), or B x itself.
+        return lifted_hat * ca.DM(scales.lifted) if lift else gam_k()
+
     model, per_sample = sample_functions(dynamics)
     w_quad = quadrature_weights(tau)
     L = len(limits)
     # The rows are affine in w and in the per-sample values φ = (limits; RMS integrands): built
-    # on a symbol for φ, their exact derivatives need only φ's own (sample_derivatives).
+    # on a symbol for φ, their exact derivatives need only φ's own (sample_derivatives). Each
+    # row's expression is made only for IPOPT (make_solver); planner.slp evaluates them in
+    # numpy (NumericRows).
     phi_sym = ca.MX.sym("phi", L + R, K)
     lim_vals, rms_vals = phi_sym[:L, :], phi_sym[L:, :]
     rows = _Rows()
     if lift:
         # Γ̂ = B x / S (sample-major: the four derivatives of sample 0, then of sample 1, ...).
-        rows.add(ca.vec(lifted_hat - gam_k / ca.DM(scales.lifted)), 0.0, 0.0,
+        rows.add(lambda: ca.vec(lifted_hat - gam_k() / ca.DM(scales.lifted)), 0.0, 0.0,
                  [("lifting", k) for k in range(K) for _ in range(4)])
     per_row = np.broadcast_to(limit_bound(backoff, tighten), (L, K)).T.ravel()
     kept = np.flatnonzero(np.ones((L, K), bool).T.ravel() if keep is None
                           else np.asarray(keep, bool).T.ravel())
     lim_names = [lim.name for lim in limits]
-    rows.add(ca.vec(lim_vals)[kept.tolist()], -per_row[kept], per_row[kept],
+    rows.add(lambda: ca.vec(lim_vals)[kept.tolist()], -per_row[kept], per_row[kept],
              [(lim_names[i % L], i // L) for i in kept.tolist()])
     if R and lift:
         # Running trapezoid sum E_k = E_{k-1} + w_k I_k²/Ī²; E_K <= 1 is the RMS limit.
-        prev = ca.horzcat(ca.MX.zeros(R, 1), running[:, :-1])
-        rows.add(ca.vec(running - prev - rms_vals * ca.repmat(ca.DM(w_quad).T, R, 1)), 0.0, 0.0,
+        rows.add(lambda: ca.vec(running - ca.horzcat(ca.MX.zeros(R, 1), running[:, :-1])
+                                - rms_vals * ca.repmat(ca.DM(w_quad).T, R, 1)), 0.0, 0.0,
                  [(lim.name + " quadrature", k) for k in range(K) for lim in rms])
     elif R:
         # The trapezoid sum Σ_k w_k I_k²/Ī² <= 1, one row per RMS limit.
-        rows.add(ca.mtimes(rms_vals, ca.DM(w_quad)), -np.inf,
+        rows.add(lambda: ca.mtimes(rms_vals, ca.DM(w_quad)), -np.inf,
                  _rms_bound(backoff, rms_tighten, R) ** 2, [(lim.name, -1) for lim in rms])
     for con in timing.constraints():
-        rows.add(ca.mtimes(sparse_dm(con.matrix), x_hat) + ca.DM(con.offset) / scales.params,
-                 0.0, np.inf, [(con.name, i) for i in range(con.matrix.shape[0])])
+        rows.add(functools.partial(_linear_rows, con, x_hat, scales.params), 0.0, np.inf,
+                 [(con.name, i) for i in range(con.matrix.shape[0])])
     w = ca.vertcat(x_hat, tf_hat, ca.vec(lifted_hat), ca.vec(running))
-    g_of_phi = ca.vertcat(*rows.exprs)
-    rows_fn = ca.Function("rows", [w, phi_sym], [g_of_phi], ["w", "phi"], ["g"])
     lbx, ubx = _variable_bounds(timing, scales, K_lifted, R, t_f_bounds,
                                 _rms_bound(backoff, rms_tighten, R))
     lbg, ubg = rows.bounds()
@@ -628,25 +647,31 @@ def build_problem(
                             "no_nlp_grad": True, "calc_lam_p": False}
     if ipopt:
         opts["ipopt"].update(ipopt)
-    functions: dict[str, ca.Function] = {"drive_model": model, "limits_at_sample": per_sample}
-    hess_lag = None
-    if EXACT_SAMPLE_DERIVATIVES:
-        functions["jac_g"], hess_lag = _exact_derivatives(
-            dynamics, w, rows_fn, g_of_phi, phi_sym, lifted, tf, K
-        )
+    functions: dict[str, Any] = {"drive_model": model, "limits_at_sample": per_sample}
+    if not lift:
+        # planner.slp's rows and Jacobian, in numpy: no CasADi graph of the derivatives.
+        functions["jac_g"] = NumericRows(
+            dynamics, sample_derivatives(dynamics), timing, tau, kept, w_quad,
+            (scales.params, scales.t_f),
+            [(con.matrix, con.offset) for con in timing.constraints()], L, R)
 
     def make_solver() -> Any:
-        # Only IPOPT needs the rows as one expression, its Hessian and its progress callback.
-        # IPOPT differentiates the rows itself unless it gets their exact derivatives.
+        # Only IPOPT needs the rows as one expression, their exact derivatives, its Hessian
+        # and its progress callback (IPOPT differentiates the rows itself without them).
+        g_of_phi = ca.vertcat(*(make() for make in rows.exprs))
+        rows_fn = ca.Function("rows", [w, phi_sym], [g_of_phi], ["w", "phi"], ["g"])
+        gam = lifted()
         mapped = _mapped(dynamics, K, numeric=EXACT_SAMPLE_DERIVATIVES)
         phi_vals = ca.vertcat(*mapped(
-            lifted[0, :], lifted[1, :], lifted[2, :], lifted[3, :], ca.repmat(tf, 1, K)
+            gam[0, :], gam[1, :], gam[2, :], gam[3, :], ca.repmat(tf, 1, K)
         ))
         if report is not None:
             opts["iteration_callback"] = IterationReporter(w.numel(), lbg, ubg, n, scales.t_f,
                                                            report)
-        if hess_lag is not None:
-            opts["jac_g"], opts["hess_lag"] = functions["jac_g"], hess_lag()
+        if EXACT_SAMPLE_DERIVATIVES:
+            jac_g, hess_lag = _exact_derivatives(dynamics, w, rows_fn, g_of_phi, phi_sym,
+                                                 gam, tf, K)
+            opts["jac_g"], opts["hess_lag"] = jac_g, hess_lag()
         return ca.nlpsol("min_time", "ipopt", {"x": w, "f": tf_hat, "g": rows_fn(w, phi_vals)},
                          opts)
 

@@ -141,7 +141,7 @@ class _LinearProgram:
 
 
 def solve_slp(
-    jac_g: ca.Function,
+    jac_g: Callable[[np.ndarray, Any], tuple[Any, Any]],
     w0: np.ndarray,
     lbx: np.ndarray,
     ubx: np.ndarray,
@@ -155,7 +155,8 @@ def solve_slp(
     """Minimise w[objective] subject to lbg <= g(w) <= ubg and lbx <= w <= ubx, from w0.
 
     Args:
-        jac_g: ``jac_g(w, p) -> (g, ∂g/∂w)``, the problem's own (nlpsol's ``jac_g`` form).
+        jac_g: ``jac_g(w, p) -> (g, ∂g/∂w)`` (nlpsol's ``jac_g`` form: a CasADi function,
+            or planner.numeric_rows.NumericRows), ∂g/∂w with the same sparsity at every w.
         w0: The start (scaled unknowns) in [lbx, ubx]; one that meets the rows (or
             nearly: an LP that cannot restore them within the trust region fails).
         lbx: Lower bounds on w.
@@ -251,7 +252,8 @@ def _merit(w: np.ndarray, g: np.ndarray, objective: int, rho: float, lbg: np.nda
     return float(w[objective]) + rho * float(violation(g, lbg, ubg).sum())
 
 
-def _rows(jac_g: ca.Function, w: np.ndarray, p: ca.DM) -> tuple[np.ndarray, ca.DM]:
+def _rows(jac_g: Callable[[np.ndarray, Any], tuple[Any, Any]], w: np.ndarray,
+          p: ca.DM) -> tuple[np.ndarray, ca.DM]:
     """The rows and their Jacobian at w."""
     g, J = jac_g(w, p)
     return np.asarray(g, dtype=float).ravel(), ca.DM(J)

@@ -97,6 +97,20 @@ class Timing:
         """γ, γ_τ, γ_ττ, γ_τττ at τ, for parameters x (numpy or CasADi)."""
         raise NotImplementedError
 
+    def affine(self, tau: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """The affine maps of the derivatives: γ^(r)(τ) = M_r x + o_r, r = 0..3.
+
+        Returns:
+            (M_r (len(τ), n_params) for r = 0..3, o_r (len(τ),) for r = 0..3).
+        """
+        tau = np.asarray(tau, dtype=float)
+        base = [np.asarray(d, dtype=float).ravel()
+                for d in self.derivatives(np.zeros(self.n_params), tau)]
+        columns = [[np.asarray(d, dtype=float).ravel() for d in self.derivatives(e, tau)]
+                   for e in np.eye(self.n_params)]
+        M = [np.column_stack([c[r] - base[r] for c in columns]) for r in range(4)]
+        return M, base
+
     def time_derivatives(self, x: np.ndarray, t_f: float, tau: np.ndarray) -> list[np.ndarray]:
         """γ, γ̇, γ̈, γ⃛ at τ (numeric)."""
         d = self.derivatives(np.asarray(x, dtype=float), tau)
@@ -212,6 +226,23 @@ class BSplineTiming(Timing):
             out.append(ca.mtimes(sparse_dm(early_rows), c)
                        + ca.mtimes(sparse_dm(late_rows), c - self.gamma_end))
         return out
+
+    def affine(self, tau: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """The basis rows of the free control points, and the fixed ones' share (Timing.affine).
+
+        The same end-relative form as :meth:`derivatives`: rows at τ >= 1/2 take the control
+        points minus γ_f, so γ̇, γ̈, γ⃛ vanish exactly at the ends.
+        """
+        tau = np.asarray(tau, dtype=float)
+        late = tau >= 0.5
+        free = slice(FIXED_END, self.n_ctrl - FIXED_END)
+        c0 = self.full(np.zeros(self.n_params))
+        M, o = [], []
+        for r in range(4):
+            B = self.basis(tau, r)
+            M.append(B[:, free])
+            o.append(B @ c0 if r == 0 else np.where(late, B @ (c0 - self.gamma_end), B @ c0))
+        return M, o
 
     def _numeric_derivatives(self, c: np.ndarray, tau: np.ndarray) -> list[np.ndarray]:
         """:meth:`derivatives` for numbers: the splines themselves, not their basis matrices.

@@ -59,3 +59,24 @@ def test_assembled_jacobian_and_hessian_equal_casadis_own(scara_dyn, monkeypatch
     h2 = np.array(hess_auto(w, [], 1.0, lam_g))
     assert np.abs(h2).max() > 0
     np.testing.assert_allclose(np.triu(h1), np.triu(h2), rtol=0, atol=1e-9 * np.abs(h2).max())
+
+
+@pytest.mark.parametrize("screened", [False, True])
+def test_numeric_rows_equal_casadis_own(scara_dyn, monkeypatch, screened):
+    """planner.slp's rows and Jacobian in numpy (NumericRows) against CasADi's automatic ones."""
+    monkeypatch.setattr(problem_module, "LIFT", False)
+    rng = np.random.default_rng(5)
+    n_limits = len(problem_module.pointwise_limits(scara_dyn.robot))
+    K = bspline_samples(BSplineTiming(scara_dyn.gamma_end, 14, 5), 4).size
+    keep = rng.random((n_limits, K)) < 0.6 if screened else None
+    exact, w, _, _ = _functions(scara_dyn, True, keep, monkeypatch)
+    _, _, jac_auto, _ = _functions(scara_dyn, False, keep, monkeypatch)
+    assert exact.rms and exact.timing.constraints()  # RMS and linear rows are covered
+    w = w * (1.0 + 0.05 * rng.standard_normal(w.size))
+    g1, j1 = exact.functions["jac_g"](w, None)
+    g2, j2 = (np.array(v) for v in jac_auto(w, []))
+    assert g1.size == exact.n_constraints
+    np.testing.assert_allclose(g1, g2.ravel(), rtol=0, atol=1e-12 * np.abs(g2).max())
+    j1 = np.array(j1.full())
+    scale = np.abs(j2).max()
+    np.testing.assert_allclose(j1, j2, rtol=0, atol=1e-10 * scale)

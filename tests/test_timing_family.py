@@ -76,3 +76,20 @@ def test_the_last_refinement_round_splits_the_widest_chosen_spans_that_fit() -> 
     np.testing.assert_allclose(picked, [0.325, 0.7])  # the 0.35 and 0.4 spans' midpoints
     assert np.all(np.diff(picked) > 0) and spans.size == 5
     assert _widest_spans(family, new, 0).size == 0
+
+
+def test_bspline_affine_maps_against_the_generic_ones() -> None:
+    """BSplineTiming.affine (basis rows) against Timing.affine (responses to unit parameters)."""
+    timing = BSplineTiming(2.5, 16, 5)
+    tau = np.linspace(0.0, 1.0, 57)
+    M, o = timing.affine(tau)
+    M_ref, o_ref = Timing.affine(timing, tau)
+    x = np.sort(np.random.default_rng(2).uniform(0.0, 2.5, timing.n_params))
+    for r in range(4):
+        scale = max(1.0, np.abs(M_ref[r]).max())
+        np.testing.assert_allclose(M[r], M_ref[r], rtol=0, atol=1e-9 * scale)
+        np.testing.assert_allclose(o[r], o_ref[r], rtol=0, atol=1e-9 * scale)
+        np.testing.assert_allclose(M[r] @ x + o[r], timing.derivatives(x, tau)[r],
+                                   rtol=0, atol=1e-9 * scale)
+    for r in (1, 2, 3):  # the ends are exact: γ̇, γ̈, γ⃛ vanish there
+        assert (M[r][[0, -1]] @ x + o[r][[0, -1]] == 0.0).all()

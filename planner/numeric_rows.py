@@ -1,0 +1,147 @@
+"""The rows of an unlifted problem and their Jacobian, evaluated in numpy (planner.slp's jac_g).
+
+A problem's rows are g(w) = G(w, φ(z(w))) (planner.problem): the pointwise limits kept at
+each sample, one quadrature row per RMS limit and the family's linear conditions, with
+z the γ-derivatives at the samples, affine in w (Timing.affine), and φ the per-sample model
+(planner.problem.sample_derivatives' compiled ``phi``, which also gives ∂φ/∂z). So
+
+    ∂g/∂w = A + P (∂φ/∂z) Z,
+
+A the linear conditions' matrix, P the selection of the kept rows and the quadrature weights,
+Z the family's basis rows. Here those products are assembled entry by entry in numpy into a
+sparsity fixed at construction; a solve that planner.slp converges needs no CasADi graph.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import scipy.sparse
+
+from planner import backend
+from planner.dynamics import PathDynamics
+from planner.timing import Timing
+
+
+class NumericRows:
+    """``jac_g(w, p) -> (g, J)`` of an unlifted problem, the same rows as its CasADi form.
+
+    Unknowns w = [x / scale_params, t_f / scale_t_f]. Rows, in the problem's order: the kept
+    pointwise limits (sample by sample, limit by limit), the RMS quadratures Σ_k w_k I_k²/Ī²,
+    and each linear condition ``matrix @ x̂ + offset / scale_params``.
+
+    Args:
+        dynamics: The path dynamics.
+        per_sample: ``tables_at`` and ``phi`` (planner.problem.sample_derivatives).
+        timing: The family (affine in its parameters).
+        tau: The samples.
+        kept: Indices k·L + l of the pointwise rows imposed (ascending).
+        w_quad: Quadrature weights of the samples.
+        scales: (params, t_f) scales of the unknowns.
+        linear: The family's linear conditions, (matrix, offset) each.
+        n_limits: L, the pointwise limits per sample.
+        n_rms: R, the RMS limits.
+    """
+
+    def __init__(self, dynamics: PathDynamics, per_sample: dict[str, ca.Function],
+                 timing: Timing, tau: np.ndarray,
+                 kept: np.ndarray, w_quad: np.ndarray, scales: tuple[float, float],
+                 linear: list[tuple[np.ndarray, np.ndarray]], n_limits: int,
+                 n_rms: int) -> None:
+        self.dynamics = dynamics
+        self.K, self.L, self.R, self.n = tau.size, n_limits, n_rms, timing.n_params
+        self.s_p, self.s_t = scales
+        self.w_quad = np.asarray(w_quad, dtype=float)
+        M, self.offsets = timing.affine(tau)
+        # One pattern for the four derivative orders' rows (their union), values per order.
+        union = scipy.sparse.csr_matrix(sum(abs(m) for m in M) > 0)
+        union.sort_indices()
+        self.M = [scipy.sparse.csr_matrix(m) for m in M]
+        self.values = np.array([np.asarray(m[union.nonzero()]).ravel() for m in M])  # (4, nnz)
+        self.kept = np.asarray(kept, dtype=int)
+        self.l_of, self.k_of = self.kept % self.L, self.kept // self.L
+        starts, stops = union.indptr[self.k_of], union.indptr[self.k_of + 1]
+        counts = stops - starts
+        self.entry = np.repeat(starts - np.cumsum(np.r_[0, counts[:-1]]), counts) \
+            + np.arange(counts.sum())
+        self.entry_row = np.repeat(np.arange(self.kept.size), counts)
+        self.entry_l, self.entry_k = self.l_of[self.entry_row], self.k_of[self.entry_row]
+        entry_col = union.indices[self.entry]
+        self.linear = [(scipy.sparse.coo_matrix(m), np.asarray(o, dtype=float) / self.s_p)
+                       for m, o in linear]
+        self._pattern(entry_col)
+        fns = per_sample
+        size = backend.padded_size(self.K)
+        self.size = size
+        self.tables_at = dynamics.mapped("tables_at", lambda: fns["tables_at"], size)
+        self.phi = dynamics.mapped("phi", lambda: fns["phi"], size)
+
+    @property
+    def m(self) -> int:
+        """Number of rows."""
+        return self.kept.size + self.R + sum(m.shape[0] for m, _ in self.linear)
+
+    def _pattern(self, entry_col: np.ndarray) -> None:
+        """The Jacobian's CSC sparsity, and where each assembled value goes in it."""
+        n, n_kept = self.n, self.kept.size
+        rows = [self.entry_row, np.arange(n_kept)]
+        cols = [entry_col, np.full(n_kept, n)]
+        first = n_kept
+        rows.append(np.repeat(first + np.arange(self.R), n + 1))
+        cols.append(np.tile(np.arange(n + 1), self.R))
+        first += self.R
+        for m, _ in self.linear:
+            rows.append(first + m.row)
+            cols.append(m.col)
+            first += m.shape[0]
+        r, c = np.concatenate(rows), np.concatenate(cols)
+        order = scipy.sparse.coo_matrix((np.arange(1, r.size + 1, dtype=float), (r, c)),
+                                        shape=(self.m, n + 1)).tocsc()
+        if order.nnz != r.size:
+            raise ValueError("numeric rows: an entry of the Jacobian is assembled twice")
+        self.perm = order.data.astype(int) - 1
+        self.sparsity = ca.Sparsity(self.m, n + 1, order.indptr.tolist(),
+                                    order.indices.tolist())
+
+    def samples(self, x: np.ndarray, t_f: float) -> tuple[np.ndarray, np.ndarray]:
+        """φ (L+R, K) and ∂φ/∂z (L+R, 5, K) at the samples of the timing x, t_f (s)."""
+        K, size = self.K, self.size
+        z = [m @ x + o for m, o in zip(self.M, self.offsets, strict=True)]
+        tables = backend.call_numeric(self.tables_at, [backend.padded(z[0], size)])
+        width = self.dynamics.width
+        tables = [t.reshape(width, size, order="F") for t in tables]
+        args = [backend.padded(v, size) for v in (z[1], z[2], z[3], np.full(K, t_f))]
+        phi, jac = backend.call_numeric(self.phi, [*tables, *args])
+        m = self.L + self.R
+        return (phi.reshape(m, size, order="F")[:, :K],
+                jac.reshape(m, 5, size, order="F")[:, :, :K])
+
+    def __call__(self, w: Any, p: Any = None) -> tuple[np.ndarray, ca.DM]:
+        """The rows and their Jacobian at the scaled unknowns w."""
+        w = np.asarray(w, dtype=float).ravel()
+        x_hat, t_hat = w[: self.n], float(w[self.n])
+        phi, jac = self.samples(x_hat * self.s_p, t_hat * self.s_t)
+        L = self.L
+        # Kept rows: Σ_r ∂φ/∂z_r times the sample's basis row of order r.
+        d = jac[self.entry_l, :4, self.entry_k]  # (entries, 4)
+        point = np.einsum("er,re->e", d, self.values[:, self.entry]) * self.s_p
+        point_tf = jac[self.l_of, 4, self.k_of] * self.s_t
+        g = [phi[self.l_of, self.k_of]]
+        vals = [point, point_tf]
+        rms = np.zeros((self.R, self.n + 1))
+        for i in range(self.R):
+            weighted = jac[L + i] * self.w_quad[None, :]  # (5, K)
+            rms[i, : self.n] = sum(weighted[r] @ self.M[r] for r in range(4)) * self.s_p
+            rms[i, self.n] = weighted[4].sum() * self.s_t
+        g.append(phi[L:] @ self.w_quad)
+        vals.append(rms.ravel())
+        for m, o in self.linear:
+            g.append(m @ x_hat + o)
+            vals.append(m.data)
+        values = np.concatenate(vals)
+        return np.concatenate(g), ca.DM(self.sparsity, values[self.perm])
+
+
+__all__ = ["NumericRows"]
