@@ -395,7 +395,8 @@ class Problem(SampledLimits):
             first use (a solve planner.slp converges needs none).
         lbx, ubx: Bounds of the (scaled) unknowns.
         lbg, ubg: Bounds of the constraints.
-        labels: Per constraint row, (name, sample index or -1), to report the worst.
+        labels: Per constraint row, (name, sample index or -1), to report the worst (made
+            on first use: a call ``labels()`` gives the list).
         build_time_s: Time to build (s).
         scales: The unknowns' scales.
         functions: The named CasADi functions (``drive_model``, ``limits_at_sample``,
@@ -410,7 +411,7 @@ class Problem(SampledLimits):
     ubx: np.ndarray
     lbg: np.ndarray
     ubg: np.ndarray
-    labels: list[tuple[str, int]]
+    labels: Callable[[], list[tuple[str, int]]]
     build_time_s: float
     scales: Scales
     functions: dict[str, ca.Function] = field(default_factory=dict)
@@ -467,7 +468,7 @@ class Problem(SampledLimits):
         """The largest constraint violation: (amount, name, sample index)."""
         viol = np.maximum(self.lbg - g, g - self.ubg)
         i = int(np.argmax(viol))
-        name, k = self.labels[i]
+        name, k = self.labels()[i]
         return float(viol[i]), name, k
 
 
@@ -489,24 +490,39 @@ class _Rows:
     """Constraint rows with their bounds and labels, collected in order.
 
     Each row block's expression comes from a function, called only when IPOPT's problem is
-    built (planner.slp needs the bounds alone).
+    built (planner.slp needs the bounds alone); its labels too, only to name a row.
     """
 
     def __init__(self) -> None:
         self.exprs: list[Callable[[], Any]] = []
         self.lo: list[np.ndarray] = []
         self.hi: list[np.ndarray] = []
-        self.labels: list[tuple[str, int]] = []
+        self.names: list[Callable[[], list[tuple[str, int]]]] = []
+        self._labels: list[tuple[str, int]] | None = None
 
-    def add(self, expr: Callable[[], Any], lo: Any, hi: Any,
-            names: list[tuple[str, int]]) -> None:
+    def add(self, expr: Callable[[], Any], lo: Any, hi: Any, count: int,
+            names: Callable[[], list[tuple[str, int]]]) -> None:
         self.exprs.append(expr)
-        self.lo.append(np.broadcast_to(lo, (len(names),)).astype(float))
-        self.hi.append(np.broadcast_to(hi, (len(names),)).astype(float))
-        self.labels.extend(names)
+        self.lo.append(np.broadcast_to(lo, (count,)).astype(float))
+        self.hi.append(np.broadcast_to(hi, (count,)).astype(float))
+        self.names.append(names)
+
+    def labels(self) -> list[tuple[str, int]]:
+        """Per row, (name, sample index or -1), made on the first call."""
+        if self._labels is None:
+            out = [label for names in self.names for label in names()]
+            if len(out) != sum(lo.size for lo in self.lo):
+                raise ValueError("problem rows: the labels do not match the rows")
+            self._labels = out
+        return self._labels
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         return np.concatenate(self.lo), np.concatenate(self.hi)
+
+
+def _linear_labels(con: Any) -> list[tuple[str, int]]:
+    """The labels of a family's linear condition's rows."""
+    return [(con.name, i) for i in range(con.matrix.shape[0])]
 
 
 def _linear_rows(con: Any, x_hat: ca.MX, scale: float) -> ca.MX:
@@ -617,26 +633,27 @@ def build_problem(
     rows = _Rows()
     if lift:
         # Γ̂ = B x / S (sample-major: the four derivatives of sample 0, then of sample 1, ...).
-        rows.add(lambda: ca.vec(lifted_hat - gam_k() / ca.DM(scales.lifted)), 0.0, 0.0,
-                 [("lifting", k) for k in range(K) for _ in range(4)])
+        rows.add(lambda: ca.vec(lifted_hat - gam_k() / ca.DM(scales.lifted)), 0.0, 0.0, 4 * K,
+                 lambda: [("lifting", k) for k in range(K) for _ in range(4)])
     per_row = np.broadcast_to(limit_bound(backoff, tighten), (L, K)).T.ravel()
     kept = np.flatnonzero(np.ones((L, K), bool).T.ravel() if keep is None
                           else np.asarray(keep, bool).T.ravel())
     lim_names = [lim.name for lim in limits]
-    rows.add(lambda: ca.vec(lim_vals)[kept.tolist()], -per_row[kept], per_row[kept],
-             [(lim_names[i % L], i // L) for i in kept.tolist()])
+    rows.add(lambda: ca.vec(lim_vals)[kept.tolist()], -per_row[kept], per_row[kept], kept.size,
+             lambda: [(lim_names[i % L], i // L) for i in kept.tolist()])
     if R and lift:
         # Running trapezoid sum E_k = E_{k-1} + w_k I_k²/Ī²; E_K <= 1 is the RMS limit.
         rows.add(lambda: ca.vec(running - ca.horzcat(ca.MX.zeros(R, 1), running[:, :-1])
                                 - rms_vals * ca.repmat(ca.DM(w_quad).T, R, 1)), 0.0, 0.0,
-                 [(lim.name + " quadrature", k) for k in range(K) for lim in rms])
+                 R * K, lambda: [(lim.name + " quadrature", k) for k in range(K) for lim in rms])
     elif R:
         # The trapezoid sum Σ_k w_k I_k²/Ī² <= 1, one row per RMS limit.
         rows.add(lambda: ca.mtimes(rms_vals, ca.DM(w_quad)), -np.inf,
-                 _rms_bound(backoff, rms_tighten, R) ** 2, [(lim.name, -1) for lim in rms])
+                 _rms_bound(backoff, rms_tighten, R) ** 2, R,
+                 lambda: [(lim.name, -1) for lim in rms])
     for con in timing.constraints():
         rows.add(functools.partial(_linear_rows, con, x_hat, scales.params), 0.0, np.inf,
-                 [(con.name, i) for i in range(con.matrix.shape[0])])
+                 con.matrix.shape[0], functools.partial(_linear_labels, con))
     w = ca.vertcat(x_hat, tf_hat, ca.vec(lifted_hat), ca.vec(running))
     lbx, ubx = _variable_bounds(timing, scales, K_lifted, R, t_f_bounds,
                                 _rms_bound(backoff, rms_tighten, R))
