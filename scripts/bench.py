@@ -1210,7 +1210,7 @@ def _reading_families(res: Results) -> list[str]:
         others = [f"{f.size} coefficients {pct(p.gap)} in "
                   f"{ratio(phase(f.plans, 'optimisation'), t0):.2g}× the time"
                   for f, p in rows if f.family == "density" and p is not None]
-        parts.append(f"{case}: B-spline {pct(base[1].gap)} in {t0:.3g} s; path "
+        parts.append(f"{case}: B-spline {pct(base[1].gap)} in {t0:.3g} s; density "
                      + (", ".join(others) or "failed"))
     if not parts:
         return []
