@@ -25,6 +25,29 @@ from planner.dynamics import PathDynamics
 from planner.timing import Timing
 
 
+def assembly_pattern(rows: np.ndarray, cols: np.ndarray,
+                     shape: tuple[int, int]) -> tuple[np.ndarray, ca.Sparsity]:
+    """The CSC sparsity of a matrix assembled entry by entry, and the order of its values.
+
+    Args:
+        rows: Row of each entry, in the order the values will be assembled.
+        cols: Column of each entry.
+        shape: The matrix's shape.
+
+    Returns:
+        (perm, sparsity): ``ca.DM(sparsity, values[perm])`` is the matrix.
+
+    Raises:
+        ValueError: If two entries fall on the same place.
+    """
+    order = scipy.sparse.coo_matrix((np.arange(1, rows.size + 1, dtype=float), (rows, cols)),
+                                    shape=shape).tocsc()
+    if order.nnz != rows.size:
+        raise ValueError("Jacobian assembly: two entries fall on the same place")
+    return (order.data.astype(int) - 1,
+            ca.Sparsity(shape[0], shape[1], order.indptr.tolist(), order.indices.tolist()))
+
+
 class NumericRows:
     """``jac_g(w, p) -> (g, J)`` of an unlifted problem, the same rows as its CasADi form.
 
@@ -96,14 +119,8 @@ class NumericRows:
             rows.append(first + m.row)
             cols.append(m.col)
             first += m.shape[0]
-        r, c = np.concatenate(rows), np.concatenate(cols)
-        order = scipy.sparse.coo_matrix((np.arange(1, r.size + 1, dtype=float), (r, c)),
-                                        shape=(self.m, n + 1)).tocsc()
-        if order.nnz != r.size:
-            raise ValueError("numeric rows: an entry of the Jacobian is assembled twice")
-        self.perm = order.data.astype(int) - 1
-        self.sparsity = ca.Sparsity(self.m, n + 1, order.indptr.tolist(),
-                                    order.indices.tolist())
+        self.perm, self.sparsity = assembly_pattern(np.concatenate(rows), np.concatenate(cols),
+                                                    (self.m, n + 1))
 
     def samples(self, x: np.ndarray, t_f: float) -> tuple[np.ndarray, np.ndarray]:
         """φ (L+R, K) and ∂φ/∂z (L+R, 5, K) at the samples of the timing x, t_f (s)."""
@@ -144,4 +161,4 @@ class NumericRows:
         return np.concatenate(g), ca.DM(self.sparsity, values[self.perm])
 
 
-__all__ = ["NumericRows"]
+__all__ = ["NumericRows", "assembly_pattern"]

@@ -30,7 +30,6 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-import scipy.sparse
 from scipy.interpolate import BSpline
 
 from planner import backend
@@ -38,7 +37,8 @@ from planner.dynamics import PathDynamics
 from planner.errors import SolverError
 from planner.golden import golden_maxima
 from planner.limits import Limit, pointwise_limits, rms_limits
-from planner.problem import numeric_limits_at_sample, sample_derivatives
+from planner.numeric_rows import assembly_pattern
+from planner.problem import numeric_limits_at_sample, quadrature_weights, sample_derivatives
 from planner.result import LimitResult
 from planner.slp import CONVERGED, solve_slp
 from planner.timing import Timing
@@ -195,7 +195,7 @@ class NodeRows:
                         n - DEGREE - 1)
         self.cols = first[:, None] + np.arange(DEGREE + 1)[None, :]
         self.B = [np.take_along_axis(timing.basis(s, r), self.cols, axis=1) for r in range(3)]
-        self.w_quad = _trapezoid(s)
+        self.w_quad = quadrature_weights(s)
         self.integrals = timing.integrals()
         self.rms_bound = np.asarray(rms_bound, dtype=float)
         self._pattern()
@@ -219,12 +219,9 @@ class NodeRows:
         cols = np.repeat(self.cols[:, None, :], L, axis=1)
         dense_rows = np.repeat(K * L + np.arange(R + 1), n + 1)
         dense_cols = np.tile(np.arange(n + 1), R + 1)
-        r = np.concatenate([rows.ravel(), dense_rows])
-        c = np.concatenate([cols.ravel(), dense_cols])
-        order = scipy.sparse.coo_matrix((np.arange(1, r.size + 1, dtype=float), (r, c)),
-                                        shape=(self.m, n + 1)).tocsc()
-        self.perm = order.data.astype(int) - 1
-        self.sparsity = ca.Sparsity(self.m, n + 1, order.indptr.tolist(), order.indices.tolist())
+        self.perm, self.sparsity = assembly_pattern(
+            np.concatenate([rows.ravel(), dense_rows]), np.concatenate([cols.ravel(), dense_cols]),
+            (self.m, n + 1))
 
     def density(self, c: np.ndarray) -> list[np.ndarray]:
         """T, T', T'' at the nodes."""
@@ -266,15 +263,6 @@ class NodeRows:
         values = np.concatenate([point, (rms_rows * self.scale).ravel()])
         g = np.concatenate([phi[:L].T.ravel(), g_rms, [t_f - self.integrals @ c]])
         return g, ca.DM(self.sparsity, values[self.perm])
-
-
-def _trapezoid(s: np.ndarray) -> np.ndarray:
-    """Trapezoid weights on the sorted nodes s (sum to s[-1] − s[0])."""
-    w = np.zeros_like(s)
-    d = np.diff(s)
-    w[:-1] += d / 2
-    w[1:] += d / 2
-    return w
 
 
 @dataclass
@@ -339,7 +327,8 @@ class DenseCheck:
             + [[1.0]]))
         lim, sq, T = self.at(c, grid)
         mag = np.abs(lim)
-        rms = (sq @ (_trapezoid(grid) * T)) / self.timing.total(c) if sq.size else np.zeros(0)
+        weights = quadrature_weights(grid) * T
+        rms = (sq @ weights) / self.timing.total(c) if sq.size else np.zeros(0)
         inner = (mag[:, 1:-1] >= mag[:, :-2]) & (mag[:, 1:-1] >= mag[:, 2:]) \
             & (mag[:, 1:-1] > above)
         which, k = np.nonzero(inner)

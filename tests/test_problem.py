@@ -31,15 +31,20 @@ def _functions(dyn, exact: bool, keep: np.ndarray | None, monkeypatch) -> tuple:
     return prob, w, prob.solver.get_function("nlp_jac_g"), prob.solver.get_function("nlp_hess_l")
 
 
+def _screen(dyn, rng: np.random.Generator) -> np.ndarray:
+    """A random 60 % of the limit rows of _functions' problem kept, the rest screened out."""
+    n_limits = len(problem_module.pointwise_limits(dyn.robot))
+    K = bspline_samples(BSplineTiming(dyn.gamma_end, 14, 5), 4).size
+    return rng.random((n_limits, K)) < 0.6
+
+
 @pytest.mark.parametrize("lifted", [False, True])
 @pytest.mark.parametrize("screened", [False, True])
 def test_assembled_jacobian_and_hessian_equal_casadis_own(scara_dyn, monkeypatch, screened,
                                                            lifted):
     monkeypatch.setattr(problem_module, "LIFT", lifted)
     rng = np.random.default_rng(3)
-    n_limits = len(problem_module.pointwise_limits(scara_dyn.robot))
-    K = bspline_samples(BSplineTiming(scara_dyn.gamma_end, 14, 5), 4).size
-    keep = rng.random((n_limits, K)) < 0.6 if screened else None
+    keep = _screen(scara_dyn, rng) if screened else None
     exact, w, jac_exact, hess_exact = _functions(scara_dyn, True, keep, monkeypatch)
     auto, w_auto, jac_auto, hess_auto = _functions(scara_dyn, False, keep, monkeypatch)
     assert exact.rms and np.array_equal(w, w_auto)
@@ -66,9 +71,7 @@ def test_numeric_rows_equal_casadis_own(scara_dyn, monkeypatch, screened):
     """planner.slp's rows and Jacobian in numpy (NumericRows) against CasADi's automatic ones."""
     monkeypatch.setattr(problem_module, "LIFT", False)
     rng = np.random.default_rng(5)
-    n_limits = len(problem_module.pointwise_limits(scara_dyn.robot))
-    K = bspline_samples(BSplineTiming(scara_dyn.gamma_end, 14, 5), 4).size
-    keep = rng.random((n_limits, K)) < 0.6 if screened else None
+    keep = _screen(scara_dyn, rng) if screened else None
     exact, w, _, _ = _functions(scara_dyn, True, keep, monkeypatch)
     _, _, jac_auto, _ = _functions(scara_dyn, False, keep, monkeypatch)
     assert exact.rms and exact.timing.constraints()  # RMS and linear rows are covered
