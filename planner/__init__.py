@@ -15,11 +15,12 @@ from planner.errors import (
 )
 from planner.result import Plan
 from planner.robot import Robot, load_robot
-from planner.solve import BSplineOptions, PaperOptions, PlanOptions, plan
+from planner.solve import BSplineOptions, DensityOptions, PaperOptions, PlanOptions, plan
 
 __all__ = [
     "BSplineOptions",
     "ConfigError",
+    "DensityOptions",
     "InfeasibleError",
     "KinematicsError",
     "ModelError",

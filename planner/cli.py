@@ -138,7 +138,7 @@ def build_parser() -> Parser:
         choices=METHODS,
         default="bspline",
         help="timing family: a B-spline refined until converged (default), the paper's "
-        "blend of four polynomials (Eq. 22-27), or a time density over the path (path)",
+        "blend of four polynomials (Eq. 22-27), or a time density over the path (density)",
     )
     p.add_argument(
         "--nodes",

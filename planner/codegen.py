@@ -24,6 +24,7 @@ whose derivatives the caller builds itself, or never evaluates, are compiled.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import logging
 import os
@@ -222,10 +223,19 @@ class Compilation:
             self._tmp = None
 
     def abandon(self) -> None:
-        """Stop a compiler still running and remove its folder (its library is not needed)."""
+        """Stop a compiler still running and remove its folder (its library is not needed).
+
+        A compiler that has already finished well leaves its library in the cache, for the
+        next plan.
+        """
         if self._proc is not None and os.getpid() == self._pid:
-            self._proc.kill()
-            self._proc.communicate()
+            if self._proc.poll() == 0:
+                self._proc.communicate()
+                with contextlib.suppress(OSError):
+                    os.replace(self._out, self.lib)
+            else:
+                self._proc.kill()
+                self._proc.communicate()
             self._proc = None
         self._cleanup()
 

@@ -48,6 +48,42 @@ def assembly_pattern(rows: np.ndarray, cols: np.ndarray,
             ca.Sparsity(shape[0], shape[1], order.indptr.tolist(), order.indices.tolist()))
 
 
+class SampleValues:
+    """φ (L+R, K) and ∂φ/∂z (L+R, 5, K) at K samples, from their z = (γ, γ_τ, γ_ττ, γ_τττ, t_f).
+
+    The tables' lookup and ``phi`` (planner.problem.sample_derivatives) mapped over the
+    samples, once per padded size for the path (``dynamics.mapped``).
+
+    Args:
+        dynamics: The path dynamics.
+        per_sample: ``tables_at`` and ``phi``.
+        count: K, the samples.
+        rows: L+R, the rows of φ.
+    """
+
+    def __init__(self, dynamics: PathDynamics, per_sample: dict[str, ca.Function], count: int,
+                 rows: int) -> None:
+        self.width, self.K, self.m = dynamics.width, count, rows
+        self.size = backend.padded_size(count)
+        self.tables_at = dynamics.mapped("tables_at", lambda: per_sample["tables_at"],
+                                         self.size)
+        self.phi = dynamics.mapped("phi", lambda: per_sample["phi"], self.size)
+
+    def tables(self, gamma: np.ndarray) -> list[np.ndarray]:
+        """T, T', T'' at γ, (width, padded size) each."""
+        tabs = backend.call_numeric(self.tables_at, [backend.padded(gamma, self.size)])
+        return [t.reshape(self.width, self.size, order="F") for t in tabs]
+
+    def __call__(self, tables: list[np.ndarray], z: list[np.ndarray]) -> tuple[np.ndarray,
+                                                                              np.ndarray]:
+        """φ and ∂φ/∂z at the samples, from their tables and z[1:] (γ_τ, γ_ττ, γ_τττ, t_f)."""
+        args = [backend.padded(np.atleast_1d(v), self.size) for v in z]
+        phi, jac = backend.call_numeric(self.phi, [*tables, *args])
+        K, m, size = self.K, self.m, self.size
+        return (phi.reshape(m, size, order="F")[:, :K],
+                jac.reshape(m, 5, size, order="F")[:, :, :K])
+
+
 class NumericRows:
     """``jac_g(w, p) -> (g, J)`` of an unlifted problem, the same rows as its CasADi form.
 
@@ -95,11 +131,7 @@ class NumericRows:
         self.linear = [(scipy.sparse.coo_matrix(m), np.asarray(o, dtype=float) / self.s_p)
                        for m, o in linear]
         self._pattern(entry_col)
-        fns = per_sample
-        size = backend.padded_size(self.K)
-        self.size = size
-        self.tables_at = dynamics.mapped("tables_at", lambda: fns["tables_at"], size)
-        self.phi = dynamics.mapped("phi", lambda: fns["phi"], size)
+        self.per_sample = SampleValues(dynamics, per_sample, self.K, self.L + self.R)
 
     @property
     def m(self) -> int:
@@ -124,16 +156,9 @@ class NumericRows:
 
     def samples(self, x: np.ndarray, t_f: float) -> tuple[np.ndarray, np.ndarray]:
         """φ (L+R, K) and ∂φ/∂z (L+R, 5, K) at the samples of the timing x, t_f (s)."""
-        K, size = self.K, self.size
         z = [m @ x + o for m, o in zip(self.M, self.offsets, strict=True)]
-        tables = backend.call_numeric(self.tables_at, [backend.padded(z[0], size)])
-        width = self.dynamics.width
-        tables = [t.reshape(width, size, order="F") for t in tables]
-        args = [backend.padded(v, size) for v in (z[1], z[2], z[3], np.full(K, t_f))]
-        phi, jac = backend.call_numeric(self.phi, [*tables, *args])
-        m = self.L + self.R
-        return (phi.reshape(m, size, order="F")[:, :K],
-                jac.reshape(m, 5, size, order="F")[:, :, :K])
+        tables = self.per_sample.tables(z[0])
+        return self.per_sample(tables, [z[1], z[2], z[3], np.full(self.K, t_f)])
 
     def __call__(self, w: Any, p: Any = None) -> tuple[np.ndarray, ca.DM]:
         """The rows and their Jacobian at the scaled unknowns w."""

@@ -37,7 +37,7 @@ from planner.dynamics import PathDynamics
 from planner.errors import SolverError
 from planner.golden import golden_maxima
 from planner.limits import Limit, pointwise_limits, rms_limits
-from planner.numeric_rows import assembly_pattern
+from planner.numeric_rows import SampleValues, assembly_pattern
 from planner.problem import numeric_limits_at_sample, quadrature_weights, sample_derivatives
 from planner.result import LimitResult
 from planner.slp import CONVERGED, solve_slp
@@ -142,8 +142,16 @@ class DensityTiming(Timing):
             s = np.clip(s - (clock(s) - t) / density(s), 0.0, 1.0)
         return s
 
+    def affine(self, tau: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Not defined: γ is not affine in the density's coefficients."""
+        raise NotImplementedError("the density family is not affine in its coefficients")
+
+    def fit(self, tau: np.ndarray, gamma: np.ndarray) -> np.ndarray:
+        """Not defined: planner.path_domain.start_density starts the family instead."""
+        raise NotImplementedError("the density family starts from start_density, not a fit")
+
     def time_derivatives(self, x: np.ndarray, t_f: float, tau: np.ndarray) -> list[np.ndarray]:
-        """γ, γ̇, γ̈, γ⃛ at t = τ t_f (numeric)."""
+        """γ (unit of γ), γ̇ (/s), γ̈ (/s²), γ⃛ (/s³) at t = τ t_f (numeric)."""
         x = np.asarray(x, dtype=float)
         tau = np.asarray(tau, dtype=float)
         s = self.s_at(x, tau * self.total(x))
@@ -177,19 +185,14 @@ class NodeRows:
 
     def __init__(self, dynamics: PathDynamics, timing: DensityTiming, s: np.ndarray,
                  scale: float, rms_bound: np.ndarray) -> None:
-        self.s, self.scale, self.timing = s, scale, timing
+        self.s, self.scale, self.timing, self.dynamics = s, scale, timing, dynamics
         K, n = s.size, timing.n_params
         self.L, self.R = len(pointwise_limits(dynamics.robot)), len(rms_limits(dynamics.robot))
         G = [timing.gamma_end * p for p in smoothstep(s)]
         self.G = G[1:]
-        size = backend.padded_size(K)
-        look = dynamics.mapped("path_tables_derivatives",
-                               lambda: dynamics.interpolant_derivatives, size)
-        tabs = backend.call_numeric(look, [backend.padded(G[0], size)])
-        self.tables = [t.reshape(dynamics.width, size, order="F") for t in tabs]
-        phi = sample_derivatives(dynamics)["phi"]
-        self.phi = dynamics.mapped("path_domain_phi", lambda: phi, size)
-        self.size = size
+        self.per_sample = SampleValues(dynamics, sample_derivatives(dynamics), K,
+                                       self.L + self.R)
+        self.tables = self.per_sample.tables(G[0])
         # Each node's four basis functions: their first column and values (K, 4) per order.
         first = np.clip(np.searchsorted(timing.knots, s, side="right") - DEGREE - 1, 0,
                         n - DEGREE - 1)
@@ -231,15 +234,10 @@ class NodeRows:
     def values(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[np.ndarray],
                                               np.ndarray]:
         """φ (L+R, K), ∂φ/∂(γ̇, γ̈, γ⃛) (L+R, 3, K), the density terms, and the chain rule."""
-        K = self.s.size
         T = self.density(c)
-        d = chain(self.G, *T)
-        pad = [backend.padded(np.atleast_1d(v), self.size) for v in (*d, np.ones(K))]
-        phi, jac = backend.call_numeric(self.phi, [*self.tables, *pad])
-        m = self.L + self.R
-        phi = phi.reshape(m, self.size, order="F")[:, :K]
-        jac = jac.reshape(m, 5, self.size, order="F")[:, 1:4, :K]
-        return phi, jac, T, chain_partials(self.G, *T)
+        # Time derivatives with t_f = 1: z's τ-derivatives are then γ̇, γ̈, γ⃛ themselves.
+        phi, jac = self.per_sample(self.tables, [*chain(self.G, *T), np.ones(self.s.size)])
+        return phi, jac[:, 1:4], T, chain_partials(self.G, *T)
 
     def __call__(self, w: Any, p: Any = None) -> tuple[np.ndarray, ca.DM]:
         """The rows and their Jacobian (``jac_g(w, p) -> (g, J)``) at scaled unknowns w."""
@@ -349,7 +347,7 @@ class DenseCheck:
     def results(self, c: np.ndarray, grid: np.ndarray, mag: np.ndarray,
                 rms: np.ndarray) -> list[LimitResult]:
         """Per limit: peak, margin and where, from the grid."""
-        T = self.at(c, grid)[2]
+        T = BSpline(self.timing.knots, c, DEGREE)(grid)  # the density alone, not the limits
         t_grid = np.concatenate([[0.0], np.cumsum(np.diff(grid) * 0.5 * (T[:-1] + T[1:]))])
         gamma = self.timing.gamma_end * smoothstep(grid)[0]
         out = []
@@ -395,7 +393,8 @@ def slowed(rows: NodeRows, c: np.ndarray, share: float) -> np.ndarray:
         c = c * worst ** (1.0 / power) * (1.0 + 1e-9)
     raise SolverError("path-domain start: slowing the start down does not meet the limits at "
                       "the nodes (a limit that does not shrink with speed, e.g. a static "
-                      "torque); use PlanOptions(method='bspline')", status="infeasible start")
+                      "torque); set PlanOptions.method to 'bspline'", status="infeasible start",
+                      options=("method",))
 
 
 def _around(peaks: np.ndarray, nodes: np.ndarray) -> np.ndarray:
@@ -408,6 +407,24 @@ def _around(peaks: np.ndarray, nodes: np.ndarray) -> np.ndarray:
     k = np.clip(np.searchsorted(nodes, peaks), 1, nodes.size - 1)
     out = np.concatenate([peaks, 0.5 * (peaks + nodes[k - 1]), 0.5 * (peaks + nodes[k])])
     return out[np.min(np.abs(out[:, None] - nodes[None, :]), axis=1) > 1e-12]
+
+
+def _rms_note(rows: NodeRows, w: np.ndarray) -> str:
+    """Why the LP steps stalled, where an RMS limit is at its bound (else "").
+
+    An active RMS row is curved and dense: its optimum is not a vertex of the rows, where the
+    LP steps converge, so they zig-zag towards it.
+    """
+    g = rows(w)[0]
+    L, R, K = rows.L, rows.R, rows.s.size
+    t_f = w[-1] * rows.scale
+    active = [lim.name for lim, v, b in zip(rms_limits(rows.dynamics.robot),
+                                            g[K * L: K * L + R], rows.rms_bound, strict=True)
+              if v > -1e-3 * b**2 * t_f]
+    if not active:
+        return ""
+    return (f": the RMS limit {', '.join(active)} is at its bound, which the path-domain "
+            "family's LP steps do not converge on")
 
 
 def _solve(rows: NodeRows, c: np.ndarray, basis: Any, share: float) -> Any:
@@ -473,8 +490,8 @@ def solve_density(
                         "solve_time_s": elapsed})
         if not res.ok:
             raise SolverError(f"path-domain solve on {nodes.size} nodes did not converge "
-                              f"({res.status}); use PlanOptions(method='bspline')",
-                              status=res.status)
+                              f"({res.status}){_rms_note(rows, res.w)}; set PlanOptions.method "
+                              "to 'bspline'", status=res.status, options=("method",))
         c = res.w[:-1] * scale
         new, worst, grid, mag, rms = check.peaks(c, nodes, check_factor, 1.0 - MARGIN / 2)
         rms_over = rms > (1.0 - MARGIN / 2) ** 2
@@ -487,7 +504,7 @@ def solve_density(
             solution = DensitySolution(c, timing.total(c), CONVERGED, iterations, timing,
                                        nodes.size)
             return solution, check.results(c, grid, mag, rms), history
-        if round_ >= 1 and worst - share < SMALL_EXCESS:
+        if round_ >= 1 and new.size and worst - share < SMALL_EXCESS:
             # The peaks move with each solution, leaving ever smaller excesses: holding every
             # node lower by twice the excess seen ends that chase (costing as much t_f).
             share -= 2.0 * (worst - share)
@@ -497,8 +514,8 @@ def solve_density(
         basis = res.basis if fresh.size == 0 else None
         nodes = np.unique(np.concatenate([nodes, fresh]))
     raise SolverError(f"path-domain plan: limits still exceeded between the nodes after "
-                      f"{max_rounds} exchange rounds; use PlanOptions(method='bspline')",
-                      status="dense check failed")
+                      f"{max_rounds} exchange rounds; set PlanOptions.method to 'bspline'",
+                      status="dense check failed", options=("method",))
 
 
 __all__ = ["DensitySolution", "DensityTiming", "NodeRows", "smoothstep", "solve_density"]

@@ -214,7 +214,9 @@ def sample_derivatives(dynamics: PathDynamics) -> dict[str, ca.Function]:
         ``phi_hessian(T, dT, ddT, g1, g2, g3, t_f, nu) -> hess``, d²(νᵀφ)/dz², 5 × 5.
     """
     sym = _symbolic_derivatives(dynamics)
-    # Compiled (planner.codegen): their derivatives are never asked for.
+    # Compiled (planner.codegen): their derivatives are never asked for. The Hessian is
+    # waited for even where only φ is used: its compiler runs beside φ's, and a library left
+    # uncollected would be compiled again, in the background, by every later plan.
     return {"tables_at": sym["tables_at"], "phi": _compiled(dynamics, "phi"),
             "phi_hessian": _compiled(dynamics, "phi_hessian")}
 

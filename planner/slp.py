@@ -1,19 +1,22 @@
 """Sequential linear programming for the minimum-time problem, from a start that meets it.
 
-The problem's objective is linear (the scaled t_f) and its solution is a vertex: as many
-limit rows active as the timing has free parameters. From a start that meets the limits
-(the last refinement round's plan slowed until it does, the first round's smooth start, or
-the last dense-check solve), a trust-region SLP lands on that vertex in a few steps (the
-trust region grows while the linearisation predicts well): each step solves the LP of
-the linearised rows (HiGHS's dual simplex, warm-started from the last step's basis), so once
-the active set is right the steps are Newton steps on the active rows. An interior-point
-method instead spends most of its iterations walking its barrier back to that vertex.
+The problem's objective is linear (the scaled t_f) and its solution is usually a vertex: as
+many limit rows active as the timing has free parameters (an active RMS limit, a curved
+row over every unknown, is the exception: there the steps zig-zag and the solve reports
+that it did not converge). From a start that meets the limits (planner.solve's: the last
+refinement round's plan slowed until it does, the first round's smooth start, or the last
+dense-check solve; planner.path_domain's own), a trust-region SLP lands on that vertex in a
+few steps (the trust region grows while the linearisation predicts well): each step solves
+the LP of the linearised rows (HiGHS's dual simplex, warm-started from the last step's
+basis), so once the active set is right the steps are Newton steps on the active rows. An
+interior-point method instead spends most of its iterations walking its barrier back to that
+vertex.
 
 Steps are accepted on the l1 merit f + ρ Σ violation (ρ above the LP multipliers), so a
 step that leaves the curved rows slightly violated is taken and the next linearisation
 restores them; a step the merit rejects is first corrected for the rows' curvature along
 it (a second-order correction). A solve that does not converge is reported as such
-(``SlpResult.ok`` is False); the caller then solves with IPOPT from the same start.
+(``SlpResult.ok`` is False); planner.solve then solves with IPOPT from the same start.
 """
 
 from __future__ import annotations
@@ -31,9 +34,10 @@ log = logging.getLogger(__name__)
 
 #: The status a plan reports for a solve that planner.slp converged.
 CONVERGED = "SLP_Converged"
-#: Largest number of LP steps; a warm start takes a handful.
+#: Largest number of LP steps by default; a warm start takes a handful (callers starting
+#: far from the optimum pass their own).
 MAX_STEPS = 20
-#: Initial trust region, in the scaled unknowns (timing parameters / γ_f, t_f / t_ref).
+#: Initial trust region, in the scaled unknowns (the caller scales each to order one).
 TRUST_START = 0.1
 #: Largest row violation of a converged solution (IPOPT's constr_viol_tol in the problems).
 VIOLATION_TOL = 1e-8

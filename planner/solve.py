@@ -172,9 +172,11 @@ class PlanOptions:
         method: ``bspline`` (default), ``paper`` or ``density`` (a key of METHODS).
         nodes: γ nodes of the joint path and dynamics tables.
         check_factor: The dense check uses this many times more samples than the problem.
-        feasibility_tolerance: Largest relative limit excess accepted on the dense grid.
+        feasibility_tolerance: Largest relative limit excess accepted on the dense grid
+            (the density method holds its limits within its own margin instead).
         max_check_rounds: Rounds of adding samples where the dense check fails.
-        ipopt: Extra IPOPT options.
+        ipopt: Extra IPOPT options (not used by the density method, which has no IPOPT
+            solve).
         verify: Run the independent verification (planner.verify).
         lower_bound: Report the lower bound (planner.bound) with the plan. The B-spline
             method computes it in any case: its TOPP-RA profile guides the refinement.
@@ -1297,4 +1299,5 @@ def _verified_plan(
     return result
 
 
-__all__ = ["METHODS", "BSplineOptions", "PaperOptions", "PlanOptions", "plan", "prepare"]
+__all__ = ["METHODS", "BSplineOptions", "DensityOptions", "PaperOptions", "PlanOptions", "plan",
+           "prepare"]

@@ -55,7 +55,8 @@ class LinearConstraint:
 class Timing:
     """A family γ(τ; x) with its derivative maps, x the free parameters (unit of γ).
 
-    Every family is affine in x: γ^(r)(τ) = A_r(τ) x + a_r(τ).
+    The optimiser's families are affine in x: γ^(r)(τ) = A_r(τ) x + a_r(τ), which
+    ``affine`` and ``fit`` rely on; a family that is not overrides both.
     """
 
     name: str = ""
@@ -119,7 +120,7 @@ class Timing:
     def fit(self, tau: np.ndarray, gamma: np.ndarray) -> np.ndarray:
         """Parameters whose γ(τ) best fits samples γ (unit of γ) at τ, in least squares.
 
-        A warm start from a profile (e.g. the lower bound's γ(t), t scaled to τ). Every family
+        A warm start from a profile (e.g. the lower bound's γ(t), t scaled to τ). The family
         is affine in x, so the fit is linear: γ(τ; x) = γ(τ; 0) + A x, with A's columns the
         responses to unit parameters. A family may override this with a cheaper form.
         """

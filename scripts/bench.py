@@ -1024,7 +1024,8 @@ def families_section(res: Results) -> list[str]:
         "PlanOptions(method=..., simulate=False, density=DensityOptions(n)), progress=cb)`; both "
         "verified by planner.verify. *samples* = `plan.samples` (constraint samples or nodes "
         "of the last solve); *optimisation* as in section 1 (for `density`: its solves and "
-        "exchange rounds).",
+        "exchange rounds). No case here has an RMS limit at its bound: there the density's LP "
+        "steps do not converge (an error says so), where the B-spline falls back to IPOPT.",
         table(["case", "family", "size", "t_f s", "gap", "gap to Ruckig", "samples",
                "iterations", "optimisation s", "plan() s", "verified", "runs"],
               [_family_row(f) for f in res.families]),

@@ -204,3 +204,19 @@ def test_abandon_running_stops_the_compiler_and_removes_its_folder(
     assert proc.poll() is not None  # stopped, not left to run for a minute
     assert not folder.exists() and not job.lib.exists()
     assert job not in codegen._running
+
+
+def test_abandon_keeps_a_library_already_compiled(cache: Path) -> None:
+    # A compiler that finished before the process ends leaves its library for the next plan,
+    # which then loads it instead of compiling again.
+    x = ca.SX.sym("x", 2)
+    fn = ca.Function("finished_probe", [x], [ca.sin(x)], ["x"], ["y"])
+    job = codegen.Compilation(fn)
+    assert job._proc is not None
+    job._proc.wait(timeout=120)
+    codegen.abandon_running()
+    assert job.lib.exists()
+    again = codegen.Compilation(fn)
+    assert again._proc is None  # found in the cache: no compiler started
+    np.testing.assert_allclose(np.array(again.result()([0.3, -0.7])).ravel(),
+                               np.sin([0.3, -0.7]), rtol=0, atol=1e-15)

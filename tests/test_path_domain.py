@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import rail_robot, ruckig_duration
+from conftest import rail_robot, ruckig_duration, scara_config, write_config
 from numpy.polynomial import Polynomial
 
 import planner
-from planner.errors import ConfigError
+from planner.errors import ConfigError, SolverError
 from planner.limits import rms_limits
 from planner.path_domain import DensityTiming, NodeRows, smoothstep, start_density
 from planner.solve import DensityOptions, PlanOptions
@@ -81,7 +81,7 @@ def test_node_rows_jacobian_against_finite_differences(scara_dyn) -> None:
 
 
 @pytest.mark.parametrize("d", [0.1, 250.0])
-def test_path_method_rail_against_ruckig(tmp_path, d) -> None:
+def test_density_method_rail_against_ruckig(tmp_path, d) -> None:
     """A verified path-domain plan of a rail move within 0.3 % of Ruckig's exact duration."""
     robot = rail_robot(tmp_path, d, 1.0, 2.0, 10.0)
     result = planner.plan(robot, options=PlanOptions(method="density", simulate=False))
@@ -92,7 +92,7 @@ def test_path_method_rail_against_ruckig(tmp_path, d) -> None:
     assert result.lower_bound <= exact * (1 + 1e-9)
 
 
-def test_path_options_checked() -> None:
+def test_density_options_checked() -> None:
     """Out-of-range path-domain options are refused with the option's name."""
     with pytest.raises(ConfigError, match=r"density\.coefficients"):
         PlanOptions(method="density", density=DensityOptions(coefficients=3)).check()
@@ -100,3 +100,14 @@ def test_path_options_checked() -> None:
         PlanOptions(density=DensityOptions(nodes_per_coefficient=1)).check()
     with pytest.raises(ConfigError, match="DensityOptions"):
         PlanOptions(density={"coefficients": 40}).check()
+
+
+def test_density_method_names_an_active_rms_limit(tmp_path) -> None:
+    """An RMS limit at its bound stalls the LP steps: the error names it and the fix."""
+    cfg = scara_config()
+    for joint in cfg["joints"].values():
+        joint["drive"]["rms_current_limit"] *= 0.7  # the shoulder's becomes active
+    robot = planner.load_robot(write_config(tmp_path, cfg))
+    with pytest.raises(SolverError, match=r"rms_current\[shoulder\].*'bspline'") as info:
+        planner.plan(robot, options=PlanOptions(method="density", simulate=False))
+    assert info.value.options == ("method",)
