@@ -971,15 +971,16 @@ def _scara_row(c: CaseResult, first: str) -> list[str]:
     p, runs = ok_plan(c.plans), c.plans
     note = f" (the run above: {c.same_as})" if c.same_as else ""
     if p is None:
-        return [first + note, failed(runs), *["–"] * 6, str(runs.n)]
-    return [first + note, f"{p.t_f:.6g}", fmt(p.lower_bound, 6), pct(p.gap), str(n_ctrl(p)),
+        return [first + note, failed(runs), *["–"] * 7, str(runs.n)]
+    return [first + note, f"{p.t_f:.6g}", fmt(p.lower_bound, 6), pct(p.gap),
+            ", ".join(p.uncertified_active) or "none", str(n_ctrl(p)),
             fmt(phase(runs, "optimisation")), fmt(runs.wall_s), str(p.iterations), str(runs.n)]
 
 
 def scara_section(res: Results) -> list[str]:
     """Section 3: the SCARA's cost growth with the path and the node count."""
-    heads = ["t_f s", "bound s", "gap", "final CP", "optimisation s", "plan() s", "iterations",
-             "runs"]
+    heads = ["t_f s", "bound s", "gap", "uncertified active", "final CP", "optimisation s",
+             "plan() s", "iterations", "runs"]
     return [
         "## 3. SCARA cost growth",
         "`plan(robot, options=PlanOptions(simulate=False), progress=cb)` on the SCARA with "
@@ -988,7 +989,9 @@ def scara_section(res: Results) -> list[str]:
         "`gamma_end` (the last is the YAML's own), a line and an arc, both starting at the "
         "tool's position at `initial_configuration` (forward kinematics) and staying 0.2–0.36 m "
         "from the base. Defaults otherwise (2001 nodes); tabulation, bound, dense check and "
-        "verification included, no simulation. *optimisation* as in section 1.",
+        "verification included, no simulation. *optimisation* as in section 1; *uncertified "
+        "active* as in section 1 (an active limit the bound drops, so the gap may overstate "
+        "the distance to the optimum).",
         table(["path", *heads], [_scara_row(c, c.label) for c in res.scara]),
         "The YAML's spiral at several node counts (`PlanOptions(nodes=N, simulate=False)`; "
         "the default 2001 is the spiral run above, not measured again).",
