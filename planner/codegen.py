@@ -230,9 +230,8 @@ class Compilation:
         """
         if self._proc is not None and os.getpid() == self._pid:
             if self._proc.poll() == 0:
-                self._proc.communicate()
-                with contextlib.suppress(OSError):
-                    os.replace(self._out, self.lib)
+                with contextlib.suppress(OSError, RuntimeError, subprocess.SubprocessError):
+                    self._finish()
             else:
                 self._proc.kill()
                 self._proc.communicate()

@@ -109,7 +109,6 @@ class NumericRows:
                  kept: np.ndarray, w_quad: np.ndarray, scales: tuple[float, float],
                  linear: list[tuple[np.ndarray, np.ndarray]], n_limits: int,
                  n_rms: int) -> None:
-        self.dynamics = dynamics
         self.K, self.L, self.R, self.n = tau.size, n_limits, n_rms, timing.n_params
         self.s_p, self.s_t = scales
         self.w_quad = np.asarray(w_quad, dtype=float)
@@ -186,4 +185,4 @@ class NumericRows:
         return np.concatenate(g), ca.DM(self.sparsity, values[self.perm])
 
 
-__all__ = ["NumericRows", "assembly_pattern"]
+__all__ = ["NumericRows", "SampleValues", "assembly_pattern"]

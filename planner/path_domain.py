@@ -38,6 +38,7 @@ from planner.errors import SolverError
 from planner.golden import golden_maxima
 from planner.limits import Limit, pointwise_limits, rms_limits
 from planner.numeric_rows import SampleValues, assembly_pattern
+from planner.paths import smoothstep7
 from planner.problem import numeric_limits_at_sample, quadrature_weights, sample_derivatives
 from planner.result import LimitResult
 from planner.slp import CONVERGED, solve_slp
@@ -61,15 +62,6 @@ MAX_STEPS = 200
 SMALL_EXCESS = 1e-4
 #: Golden-section steps to locate a peak between dense-grid points.
 PEAK_STEPS = 40
-
-
-def smoothstep(s: np.ndarray) -> list[np.ndarray]:
-    """P(s) = 35 s⁴ − 84 s⁵ + 70 s⁶ − 20 s⁷ and its first three derivatives at s."""
-    s = np.asarray(s, dtype=float)
-    return [s**4 * (35 - 84 * s + 70 * s**2 - 20 * s**3),
-            140 * s**3 * (1 - s) ** 3,
-            420 * s**2 * (1 - s) ** 2 * (1 - 2 * s),
-            840 * s * (1 - s) * (1 - 5 * s + 5 * s**2)]
 
 
 def chain(G: list[np.ndarray], T: np.ndarray, T1: np.ndarray,
@@ -128,13 +120,17 @@ class DensityTiming(Timing):
         """Each basis function's integral over [0, 1]: t_f is their sum weighted by c (s)."""
         return (self.knots[DEGREE + 1:] - self.knots[: self.n_coefficients]) / (DEGREE + 1)
 
+    def spline(self, x: np.ndarray) -> BSpline:
+        """The density T(s) (s per unit s) of coefficients x."""
+        return BSpline(self.knots, np.asarray(x, dtype=float), DEGREE)
+
     def total(self, x: np.ndarray) -> float:
         """t_f (s) of coefficients x."""
         return float(self.integrals() @ np.asarray(x, dtype=float))
 
     def s_at(self, x: np.ndarray, t: np.ndarray) -> np.ndarray:
         """The path coordinate s at times t (s), inverting t(s) = ∫₀ˢ T (monotone)."""
-        density = BSpline(self.knots, np.asarray(x, dtype=float), DEGREE)
+        density = self.spline(x)
         clock = density.antiderivative()
         grid = np.linspace(0.0, 1.0, 16 * self.n_coefficients + 1)
         s = np.interp(t, clock(grid), grid)
@@ -156,8 +152,8 @@ class DensityTiming(Timing):
         tau = np.asarray(tau, dtype=float)
         s = self.s_at(x, tau * self.total(x))
         s[tau <= 0.0], s[tau >= 1.0] = 0.0, 1.0  # the rest ends exactly, free of round-off
-        P = smoothstep(s)
-        density = BSpline(self.knots, x, DEGREE)
+        P = smoothstep7(s)
+        density = self.spline(x)
         T, T1, T2 = density(s), density(s, nu=1), density(s, nu=2)
         g = [self.gamma_end * p for p in P]
         return [g[0], *chain(g[1:], T, T1, T2)]
@@ -188,7 +184,7 @@ class NodeRows:
         self.s, self.scale, self.timing, self.dynamics = s, scale, timing, dynamics
         K, n = s.size, timing.n_params
         self.L, self.R = len(pointwise_limits(dynamics.robot)), len(rms_limits(dynamics.robot))
-        G = [timing.gamma_end * p for p in smoothstep(s)]
+        G = [timing.gamma_end * p for p in smoothstep7(s)]
         self.G = G[1:]
         self.per_sample = SampleValues(dynamics, sample_derivatives(dynamics), K,
                                        self.L + self.R)
@@ -300,8 +296,8 @@ class DenseCheck:
 
     def at(self, c: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Normalised limits (L, len(s)), RMS integrands (R, len(s)) and T at s."""
-        P = smoothstep(s)
-        density = BSpline(self.timing.knots, c, DEGREE)
+        P = smoothstep7(s)
+        density = self.timing.spline(c)
         T = [density(s, nu=r) for r in range(3)]
         d = chain([self.timing.gamma_end * p for p in P[1:]], *T)
         size = backend.padded_size(s.size)
@@ -347,9 +343,9 @@ class DenseCheck:
     def results(self, c: np.ndarray, grid: np.ndarray, mag: np.ndarray,
                 rms: np.ndarray) -> list[LimitResult]:
         """Per limit: peak, margin and where, from the grid."""
-        T = BSpline(self.timing.knots, c, DEGREE)(grid)  # the density alone, not the limits
+        T = self.timing.spline(c)(grid)  # the density alone, not the limits
         t_grid = np.concatenate([[0.0], np.cumsum(np.diff(grid) * 0.5 * (T[:-1] + T[1:]))])
-        gamma = self.timing.gamma_end * smoothstep(grid)[0]
+        gamma = self.timing.gamma_end * smoothstep7(grid)[0]
         out = []
         for i, lim in enumerate(self.limits):
             k = int(np.argmax(mag[i]))
@@ -366,7 +362,7 @@ def start_density(timing: DensityTiming, profile: Any | None) -> np.ndarray:
     if profile is None:
         return np.ones(n)
     s = np.linspace(0.0, 1.0, 8 * n)
-    P = smoothstep(s)
+    P = smoothstep7(s)
     speed = np.interp(timing.gamma_end * P[0], profile.gamma, profile.sd)
     T = timing.gamma_end * P[1] / np.maximum(speed, 1e-12)
     T = np.maximum(T, 0.05 * np.mean(T))
@@ -518,4 +514,4 @@ def solve_density(
                       status="dense check failed", options=("method",))
 
 
-__all__ = ["DensitySolution", "DensityTiming", "NodeRows", "smoothstep", "solve_density"]
+__all__ = ["DensitySolution", "DensityTiming", "NodeRows", "solve_density"]

@@ -172,8 +172,9 @@ class Orientation:
         raise NotImplementedError
 
 
-def _smoothstep7(u: np.ndarray) -> tuple[np.ndarray, ...]:
+def smoothstep7(u: np.ndarray) -> tuple[np.ndarray, ...]:
     """The degree-7 smoothstep s(u) and its first three derivatives (zero 1st–3rd at 0 and 1)."""
+    u = np.asarray(u, dtype=float)
     s = u**4 * (35 - 84 * u + 70 * u**2 - 20 * u**3)
     ds = 140 * u**3 * (1 - u) ** 3
     dds = 420 * u**2 * (1 - u) ** 2 * (1 - 2 * u)
@@ -204,7 +205,7 @@ class SlerpOrientation(Orientation):
         if nseg == 1:
             s, ds, dds, ddds = local, np.ones_like(u), np.zeros_like(u), np.zeros_like(u)
         else:
-            s, ds, dds, ddds = _smoothstep7(local)
+            s, ds, dds, ddds = smoothstep7(local)
         dudg = nseg / gamma_end
         A = np.array(self.rotations[:-1])[seg]  # each segment's start (N, 3, 3)
         steps = np.array(self.steps)[seg]  # and its rotation vector k θ (N, 3)

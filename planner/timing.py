@@ -21,6 +21,7 @@ import numpy as np
 from scipy.interpolate import BSpline
 
 from planner.errors import ConfigError
+from planner.paths import smoothstep7
 
 FIXED_END = 4  # control points fixed at each end: γ and its first three derivatives
 
@@ -121,15 +122,11 @@ class Timing:
         """Parameters whose γ(τ) best fits samples γ (unit of γ) at τ, in least squares.
 
         A warm start from a profile (e.g. the lower bound's γ(t), t scaled to τ). The family
-        is affine in x, so the fit is linear: γ(τ; x) = γ(τ; 0) + A x, with A's columns the
-        responses to unit parameters. A family may override this with a cheaper form.
+        is affine in x, so the fit is linear: γ(τ; x) = M_0 x + o_0 (:meth:`affine`). A family
+        may override this with a cheaper form.
         """
-        tau = np.asarray(tau, dtype=float)
-        zero = np.zeros(self.n_params)
-        base = np.asarray(self.derivatives(zero, tau)[0], dtype=float).ravel()
-        columns = [np.asarray(self.derivatives(e, tau)[0], dtype=float).ravel() - base
-                   for e in np.eye(self.n_params)]
-        x, *_ = np.linalg.lstsq(np.column_stack(columns), np.asarray(gamma) - base, rcond=None)
+        M, o = self.affine(tau)
+        x, *_ = np.linalg.lstsq(M[0], np.asarray(gamma) - o[0], rcond=None)
         return x
 
 
@@ -307,7 +304,7 @@ class BSplineTiming(Timing):
     def initial_guess(self) -> np.ndarray:
         """A smooth monotone start: the control points of a degree-7 smoothstep, least squares."""
         tau = np.linspace(0.0, 1.0, 20 * self.n_ctrl)
-        target = self.gamma_end * tau**4 * (35 - 84 * tau + 70 * tau**2 - 20 * tau**3)
+        target = self.gamma_end * smoothstep7(tau)[0]
         return self.fit(tau, target)
 
     def fit(self, tau: np.ndarray, gamma: np.ndarray) -> np.ndarray:

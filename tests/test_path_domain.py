@@ -10,7 +10,8 @@ from numpy.polynomial import Polynomial
 import planner
 from planner.errors import ConfigError, SolverError
 from planner.limits import rms_limits
-from planner.path_domain import DensityTiming, NodeRows, smoothstep, start_density
+from planner.path_domain import DensityTiming, NodeRows, start_density
+from planner.paths import smoothstep7
 from planner.solve import DensityOptions, PlanOptions
 
 
@@ -18,10 +19,10 @@ def test_smoothstep_against_its_polynomial() -> None:
     """P and its derivatives against numpy's polynomial of the same coefficients; rest ends."""
     P = Polynomial([0, 0, 0, 0, 35, -84, 70, -20])
     s = np.linspace(0.0, 1.0, 101)
-    for r, mine in enumerate(smoothstep(s)):
+    for r, mine in enumerate(smoothstep7(s)):
         np.testing.assert_allclose(mine, P.deriv(r)(s) if r else P(s), atol=1e-12)
     ends = np.array([0.0, 1.0])
-    values = smoothstep(ends)
+    values = smoothstep7(ends)
     np.testing.assert_allclose(values[0], [0.0, 1.0], atol=1e-15)
     for r in (1, 2, 3):
         np.testing.assert_allclose(values[r], 0.0, atol=1e-15)
