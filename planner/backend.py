@@ -3,7 +3,7 @@
 The drive, friction and contact models are written once against these functions, so that the
 optimiser (CasADi) and the verification (numpy) compute exactly the same model. Also: calling a
 CasADi function on numpy arrays directly (:func:`call_numeric`), in batches of a few padded
-sizes (:func:`padded_size`).
+sizes (:func:`padded_size`, :func:`call_batched`).
 """
 
 from __future__ import annotations
@@ -77,6 +77,42 @@ def padded(a: np.ndarray, size: int) -> np.ndarray:
     a = np.asarray(a, dtype=float)
     return a if a.shape[0] >= size else np.concatenate([a, np.repeat(a[-1:], size - a.shape[0],
                                                                      axis=0)])
+
+
+#: Batches above this many points are evaluated in chunks of it: mapping a function over n
+#: points costs more than linearly in n, evaluating the map linearly.
+MAX_BATCH = 2048
+
+
+def call_batched(
+    mapped: Callable[[int], ca.Function], args: list[np.ndarray], count: int
+) -> list[np.ndarray]:
+    """Evaluate a function at ``count`` points through its maps, padded and chunked.
+
+    Up to MAX_BATCH points go in one call of the map over :func:`padded_size` points; more go
+    in chunks of MAX_BATCH, the last padded, all through one map.
+
+    Args:
+        mapped: The function mapped over a given number of points (a cached lookup).
+        args: Each input's values per point, (count,) or (count, ...): point k's values are
+            ``a[k]`` (flattened in C order).
+        count: The number of points.
+
+    Returns:
+        Each output's values, point after point: output j of point k is the k-th block of
+        ``fn.nnz_out(j)`` values (of the map's function: column-major within a point).
+    """
+    size = padded_size(count) if count <= MAX_BATCH else MAX_BATCH
+    fn = mapped(max(size, 1))
+    if count == 0:
+        return [np.empty(0) for _ in range(fn.n_out())]
+    parts: list[list[np.ndarray]] = []
+    for start in range(0, count, size):
+        n = min(size, count - start)
+        cols = [np.ascontiguousarray(padded(a[start:start + n], size)).ravel() for a in args]
+        out = call_numeric(fn, cols)
+        parts.append([o[: o.size // size * n] for o in out])
+    return [np.concatenate(p) for p in zip(*parts, strict=True)]
 
 
 class MapCache:

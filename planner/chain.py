@@ -26,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from planner import codegen
-from planner.backend import MapCache, call_numeric, padded, padded_size
+from planner.backend import MapCache, call_batched
 
 log = logging.getLogger(__name__)
 
@@ -142,17 +142,14 @@ class Chain:
         K = args[0].shape[0]
         if K == 0:
             return [np.empty((0, *fn.size_out(i))) for i in range(fn.n_out())]
-        size = padded_size(K)
         name = fn.name()
         self.collect()
         fn = self.compiled.get(name, fn)
-        cols = [padded(a, size) for a in args]
-        # Column-major (nq, size) inputs are the rows (size, nq) in C order.
-        mapped = self.maps.get(name, lambda: fn, size)
-        out = call_numeric(mapped, [np.ascontiguousarray(c).ravel() for c in cols])
+        # A point's (nq,) inputs are its column of the map's (nq, size) input.
+        out = call_batched(lambda size: self.maps.get(name, lambda: fn, size), list(args), K)
         shapes = [fn.size_out(i) for i in range(fn.n_out())]
-        return [o.reshape(size, c, r)[:K].transpose(0, 2, 1) for o, (r, c) in zip(out, shapes,
-                                                                                    strict=True)]
+        return [o.reshape(K, c, r).transpose(0, 2, 1) for o, (r, c) in zip(out, shapes,
+                                                                             strict=True)]
 
 
 def build_chain(model: pin.Model, fid: int) -> Chain | None:

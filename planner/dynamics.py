@@ -175,10 +175,9 @@ class PathDynamics:
         if backend.is_symbolic(gamma):
             return self.split(self.interpolant(gamma))
         g = np.atleast_1d(np.asarray(gamma, dtype=float)).ravel()
-        size = backend.padded_size(g.size)  # nearby sizes share a mapped function
-        interp = self.mapped("path_tables", lambda: self.interpolant, size)
-        [col] = backend.call_numeric(interp, [backend.padded(g, size)])
-        return self.split(col.reshape(self.width, size, order="F")[:, : g.size])
+        [col] = backend.call_batched(
+            lambda size: self.mapped("path_tables", lambda: self.interpolant, size), [g], g.size)
+        return self.split(col.reshape(self.width, g.size, order="F"))
 
     def mapped(self, key: Hashable, make: Callable[[], ca.Function], size: int) -> ca.Function:
         """``make()`` mapped over ``size`` points, built once per (key, size) for this path.

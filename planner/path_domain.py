@@ -138,6 +138,17 @@ class DensityTiming(Timing):
             s = np.clip(s - (clock(s) - t) / density(s), 0.0, 1.0)
         return s
 
+    def breakpoints(self, x: np.ndarray | None = None) -> np.ndarray:
+        """τ = t(s_k)/t_f of the density's knots s_k, where γ's fourth derivative jumps.
+
+        Without x only the ends are known: the knots' times move with the coefficients.
+        """
+        if x is None:
+            return super().breakpoints()
+        clock = self.spline(x).antiderivative()
+        tau = clock(np.unique(self.knots)) / self.total(x)
+        return np.unique(np.clip(np.concatenate([[0.0, 1.0], tau]), 0.0, 1.0))
+
     def affine(self, tau: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """Not defined: γ is not affine in the density's coefficients."""
         raise NotImplementedError("the density family is not affine in its coefficients")
@@ -300,13 +311,12 @@ class DenseCheck:
         density = self.timing.spline(c)
         T = [density(s, nu=r) for r in range(3)]
         d = chain([self.timing.gamma_end * p for p in P[1:]], *T)
-        size = backend.padded_size(s.size)
-        fn = self.dynamics.mapped("path_domain_limits", lambda: self.fn, size)
         args = [self.timing.gamma_end * P[0], *d, np.ones(s.size)]
-        lim, sq = backend.call_numeric(fn, [backend.padded(a, size) for a in args])
+        lim, sq = backend.call_batched(
+            lambda size: self.dynamics.mapped("path_domain_limits", lambda: self.fn, size),
+            args, s.size)
         L, R = len(self.limits), len(self.rms)
-        return (lim.reshape(L, size, order="F")[:, : s.size],
-                sq.reshape(R, size, order="F")[:, : s.size], T[0])
+        return lim.reshape(L, s.size, order="F"), sq.reshape(R, s.size, order="F"), T[0]
 
     def peaks(self, c: np.ndarray, nodes: np.ndarray, factor: int,
               above: float) -> tuple[np.ndarray, float, np.ndarray, np.ndarray, np.ndarray]:

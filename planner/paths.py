@@ -123,10 +123,10 @@ class CasadiCurve(Curve):
     def derivatives(self, gamma: np.ndarray) -> tuple[np.ndarray, ...]:
         """Return p, p', p'', p''' at γ, each (N, 3)."""
         gamma = np.atleast_1d(np.asarray(gamma, dtype=float)).ravel()
-        size = backend.padded_size(gamma.size)  # nearby sizes share a mapped function
-        mapped = self._maps.get("curve", lambda: self.function, size)
-        out = backend.call_numeric(mapped, [backend.padded(gamma, size)])
-        return tuple(o.reshape(size, 3)[: gamma.size] for o in out)
+        out = backend.call_batched(
+            lambda size: self._maps.get("curve", lambda: self.function, size), [gamma],
+            gamma.size)
+        return tuple(o.reshape(gamma.size, 3) for o in out)
 
 
 class SplineCurve(Curve):

@@ -365,14 +365,11 @@ class SampledLimits:
         """
         d = self.timing.derivatives(x, tau)
         K = tau.size
-        size = backend.padded_size(K)  # nearby sizes share a mapped function
         g = np.clip(np.asarray(d[0], dtype=float).ravel(), 0.0, self.timing.gamma_end)
-        lim, sq = backend.call_numeric(_mapped(self.dynamics, size), [
-            backend.padded(a, size) for a in (
-                g, *[np.asarray(d[r], dtype=float).ravel() for r in (1, 2, 3)], np.full(K, t_f))
-        ])
-        return (lim.reshape(len(self.limits), size, order="F")[:, :K],
-                sq.reshape(len(self.rms), size, order="F")[:, :K])
+        args = [g, *[np.asarray(d[r], dtype=float).ravel() for r in (1, 2, 3)], np.full(K, t_f)]
+        lim, sq = backend.call_batched(lambda size: _mapped(self.dynamics, size), args, K)
+        return (lim.reshape(len(self.limits), K, order="F"),
+                sq.reshape(len(self.rms), K, order="F"))
 
 
 def sampled_limits(dynamics: PathDynamics, timing: Timing, tau: np.ndarray) -> SampledLimits:

@@ -520,12 +520,18 @@ def _breaks(plan: Plan) -> np.ndarray:
     A degree-5 B-spline timing is C⁴ in t, so U (which holds γ⃛ through dT_c/dt) is only C¹
     across its knots; between them every signal is smooth. Polynomial timings have none.
     """
-    return np.unique(np.concatenate([[0.0, 1.0], plan.timing.breakpoints()])) * plan.t_f
+    breaks = plan.timing.breakpoints(plan.params)
+    return np.unique(np.concatenate([[0.0, 1.0], breaks])) * plan.t_f
 
 
 #: Caps on the planned signals' spline samples and on the compared output samples.
 MAX_SIGNAL_SAMPLES = 200_000
 MAX_OUTPUT_SAMPLES = 20_001
+#: The planned signals' spline may miss a sample interval's midpoint by this share of the
+#: signal's size (planner.simulate._signal_scale) before the interval is halved; and at most
+#: this many halvings.
+SIGNAL_TOLERANCE = 1e-6
+SIGNAL_ROUNDS = 8
 
 
 def _sample_times(
@@ -589,7 +595,10 @@ def _plan_signals(
 
     One not-a-knot cubic spline per interval between the timing's knots, so that the signals'
     jumps in higher derivatives at the knots do not spoil the interpolation (error O(h⁴)
-    within each interval instead of O(h²) around each knot).
+    within each interval instead of O(h²) around each knot). Then each sample interval whose
+    midpoint the spline misses by more than SIGNAL_TOLERANCE of the signal's size is halved,
+    round by round: a timing may turn faster than the sample rate resolves (a path-domain
+    density starts from rest within a fraction of a millisecond).
 
     Returns:
         U(t), T_c(t) (callables returning (nq,) or (K, nq)), the wall time of the sampling (s)
@@ -599,32 +608,85 @@ def _plan_signals(
     pieces, uniform, kept = _sample_times(plan, rate, min_samples, refine)
     times = np.concatenate(pieces)
     if uniform is None:
-        tr = plan.sample_at(times, kinematics=False)
-        volt, torque = tr.voltage, tr.torque
+        values = _signal_values(plan, times)
     else:
         # The uniform times were sampled to find where to refine: sample only the others.
-        volt = np.empty((times.size, plan.robot.nq))
-        torque = np.empty_like(volt)
-        volt[kept], torque[kept] = uniform.voltage, uniform.torque
+        values = np.empty((times.size, 2 * plan.robot.nq))
+        values[kept] = np.nan_to_num(np.hstack([uniform.voltage, uniform.torque]))
         if not kept.all():
-            tr = plan.sample_at(times[~kept], kinematics=False)
-            volt[~kept], torque[~kept] = tr.voltage, tr.torque
-    volt = np.nan_to_num(volt)
-    c_u, c_t, x = [], [], [pieces[0][:1]]
-    start = 0
-    nq = volt.shape[1]
-    for ts in pieces:
-        sl = slice(start, start + ts.size)
-        start += ts.size
-        # Both signals in one spline: the same solve per column, half the calls.
-        c = CubicSpline(ts, np.hstack([volt[sl], torque[sl]]), axis=0).c
-        c_u.append(c[:, :, :nq])
-        c_t.append(c[:, :, nq:])
-        x.append(ts[1:])
-    x = np.concatenate(x)
-    u = PiecewiseCubic(np.concatenate(c_u, axis=1), x)
-    planned_torque = PiecewiseCubic(np.concatenate(c_t, axis=1), x)
-    return u, planned_torque, time.perf_counter() - t0, start
+            values[~kept] = _signal_values(plan, times[~kept])
+    bounds = np.cumsum([0] + [ts.size for ts in pieces])
+    pieces_v = [values[a:b] for a, b in itertools.pairwise(bounds)]
+    tol = SIGNAL_TOLERANCE * _signal_scale(plan.robot, values)
+    # Both signals in one spline: the same solve per column, half the calls.
+    splines = [CubicSpline(ts, v, axis=0) for ts, v in zip(pieces, pieces_v, strict=True)]
+    _refine_signals(plan, pieces, pieces_v, splines, tol)
+    nq = plan.robot.nq
+    c = np.concatenate([sp.c for sp in splines], axis=1)
+    x = np.concatenate([pieces[0][:1], *(ts[1:] for ts in pieces)])
+    u = PiecewiseCubic(c[:, :, :nq], x)
+    planned_torque = PiecewiseCubic(c[:, :, nq:], x)
+    return u, planned_torque, time.perf_counter() - t0, x.size
+
+
+def _signal_values(plan: Plan, t: np.ndarray) -> np.ndarray:
+    """The planned voltage (V) and torque (N m) at times t (s), side by side, (K, 2 nq)."""
+    tr = plan.sample_at(t, kinematics=False)
+    return np.nan_to_num(np.hstack([tr.voltage, tr.torque]))
+
+
+def _signal_scale(robot: Any, values: np.ndarray) -> np.ndarray:
+    """Each signal's size: its peak in the samples, at least a thousandth of its limit.
+
+    The floor keeps a signal that stays near zero (an unloaded wrist's torque) from being
+    refined down to its round-off.
+    """
+    volt = [j.drive.voltage_limit if j.drive is not None else 1.0 for j in robot.joints]
+    limit = np.array(volt + [j.torque_limit for j in robot.joints], dtype=float)
+    return np.maximum(np.abs(values).max(axis=0), 1e-3 * limit)
+
+
+def _refine_signals(
+    plan: Plan, pieces: list[np.ndarray], values: list[np.ndarray], splines: list[Any],
+    tol: np.ndarray,
+) -> None:
+    """Halve the sample intervals whose midpoint each piece's spline misses by over tol.
+
+    Updates the pieces' times, values and splines in place. Only the halves of an interval
+    halved in one round are checked in the next. Stops when every midpoint is met, after
+    SIGNAL_ROUNDS rounds, or at MAX_SIGNAL_SAMPLES samples (logged).
+    """
+    check = [np.ones(ts.size - 1, dtype=bool) for ts in pieces]
+    total = sum(ts.size for ts in pieces)
+    for _ in range(SIGNAL_ROUNDS):
+        mids = [0.5 * (ts[1:] + ts[:-1])[m] for ts, m in zip(pieces, check, strict=True)]
+        n_mid = sum(m.size for m in mids)
+        if n_mid == 0:
+            return
+        if total + n_mid > MAX_SIGNAL_SAMPLES:
+            break
+        exact = np.split(_signal_values(plan, np.concatenate(mids)),
+                         np.cumsum([m.size for m in mids])[:-1])
+        for k, (ts, v, tm, ve) in enumerate(zip(pieces, values, mids, exact, strict=True)):
+            if not tm.size:
+                continue
+            miss = (np.abs(splines[k](tm) - ve) > tol).any(axis=1)
+            check[k] = np.zeros(ts.size - 1 + int(miss.sum()), dtype=bool)
+            if not miss.any():
+                continue
+            order = np.argsort(np.concatenate([ts, tm[miss]]), kind="stable")
+            pieces[k] = np.concatenate([ts, tm[miss]])[order]
+            values[k] = np.concatenate([v, ve[miss]])[order]
+            splines[k] = CubicSpline(pieces[k], values[k], axis=0)
+            # The two halves of each halved interval are the next round's candidates.
+            new_at = np.flatnonzero(order >= ts.size)
+            check[k][new_at - 1] = True
+            check[k][new_at] = True
+            total += int(miss.sum())
+    if any(m.any() for m in check):
+        log.info("simulation: the planned voltage's spline was still being refined at %d "
+                 "samples (%d rounds at most); the simulation is driven by it as it is",
+                 total, SIGNAL_ROUNDS)
 
 
 def prepare(robot: Any) -> arm_ode.ArmOde | None:

@@ -86,8 +86,14 @@ class Timing:
         """
         raise NotImplementedError
 
-    def breakpoints(self) -> np.ndarray:
-        """τ in [0, 1] where the family's highest derivative may jump (0 and 1 included)."""
+    def breakpoints(self, x: np.ndarray | None = None) -> np.ndarray:
+        """τ in [0, 1] where the family's highest derivative may jump (0 and 1 included).
+
+        Args:
+            x: The parameters, for families whose breakpoints move with them in τ (the
+                path-domain density's knots sit at fixed s); families with fixed breakpoints
+                ignore it.
+        """
         return np.array([0.0, 1.0])
 
     @property
@@ -297,8 +303,8 @@ class BSplineTiming(Timing):
         """The 1-norm of each basis row: the largest |γ^(r)| for control points in [0, 1]."""
         return np.vstack([np.abs(self.basis(tau, r)).sum(axis=1) for r in range(4)])
 
-    def breakpoints(self) -> np.ndarray:
-        """The distinct knots."""
+    def breakpoints(self, x: np.ndarray | None = None) -> np.ndarray:
+        """The distinct knots (fixed in τ: x is not needed)."""
         return np.unique(self.knots)
 
     def initial_guess(self) -> np.ndarray:

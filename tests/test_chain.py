@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 
+import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -16,7 +17,7 @@ from conftest import ROOT
 
 from planner import chain as chain_module
 from planner import kinematics
-from planner.backend import SIZES_PER_OCTAVE, padded_size
+from planner.backend import MAX_BATCH, SIZES_PER_OCTAVE, call_batched, padded_size
 from planner.chain import build_chain
 from planner.kinematics import TaskMap, _log3_batch, solve_joint_path
 from planner.robot import load_robot
@@ -127,6 +128,30 @@ def test_batches_are_padded_to_few_sizes() -> None:
     assert all(padded_size(K) >= K for K in range(1, 5000))
     assert all(padded_size(K) <= K * (1 + 1 / SIZES_PER_OCTAVE) for K in range(1, 5000))
     assert len(sizes) <= SIZES_PER_OCTAVE * (1 + int(np.log2(5000)))
+
+
+@pytest.mark.parametrize("count", [0, 1, 37, MAX_BATCH, 2 * MAX_BATCH + 5])
+def test_batched_calls_equal_pointwise_calls(count: int) -> None:
+    """Padded and chunked map calls against the function called point by point on DMs."""
+    x, y = ca.SX.sym("x", 3), ca.SX.sym("y")
+    fn = ca.Function("f", [x, y], [ca.densify(ca.vertcat(ca.horzcat(x * y, ca.sin(x)),
+                                                          ca.DM.ones(1, 2) * ca.sumsqr(x))),
+                                   y**2], ["x", "y"], ["m", "s"])
+    rng = np.random.default_rng(7)
+    xs, ys = rng.normal(size=(count, 3)), rng.normal(size=count)
+    sizes = []
+
+    def mapped(size: int) -> ca.Function:
+        sizes.append(size)
+        return fn.map(size)
+
+    m, sq = call_batched(mapped, [xs, ys], count)
+    assert m.size == 8 * count and sq.size == count
+    assert len(sizes) == 1 and sizes[0] <= MAX_BATCH
+    for k in range(0, count, max(1, count // 50)):
+        mk, sk = fn(xs[k], ys[k])
+        np.testing.assert_array_equal(m[8 * k: 8 * k + 8].reshape(4, 2, order="F"), mk.full())
+        assert sq[k] == float(sk)
 
 
 def test_compiled_chain_equals_the_interpreted() -> None:

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import rail_robot, ruckig_duration, scara_config, write_config
+from conftest import SCARA_YAML, rail_robot, ruckig_duration, scara_config, write_config
 from numpy.polynomial import Polynomial
+from scipy.integrate import quad
 
 import planner
 from planner.errors import ConfigError, SolverError
@@ -59,6 +60,19 @@ def test_time_derivatives_against_finite_differences() -> None:
     np.testing.assert_allclose(timing.s_at(c, np.array([t_f])), [1.0], atol=1e-12)
 
 
+def test_breakpoints_are_the_times_of_the_knots() -> None:
+    """τ of each s-knot is ∫₀^s_k T ds / t_f, by quadrature; without x only the ends are known."""
+    timing = DensityTiming(gamma_end=2.0, n_coefficients=12)
+    c = 0.5 + np.random.default_rng(5).random(12)
+    t_f = timing.total(c)
+    density = timing.spline(c)
+    knots = np.unique(timing.knots)
+    expected = [quad(density, 0.0, k, points=knots[(knots > 0) & (knots < k)], epsabs=1e-14,
+                     epsrel=1e-13)[0] / t_f for k in knots]
+    np.testing.assert_allclose(timing.breakpoints(c), expected, rtol=1e-12, atol=1e-14)
+    np.testing.assert_array_equal(timing.breakpoints(), [0.0, 1.0])
+
+
 def test_node_rows_jacobian_against_finite_differences(scara_dyn) -> None:
     """The rows' Jacobian (limits at the nodes, the RMS rows, t_f) against central differences."""
     timing = DensityTiming(scara_dyn.gamma_end, 16)
@@ -91,6 +105,19 @@ def test_density_method_rail_against_ruckig(tmp_path, d) -> None:
     assert result.timing.name == "path_density"
     assert exact <= result.t_f <= 1.003 * exact
     assert result.lower_bound <= exact * (1 + 1e-9)
+
+
+def test_density_plan_is_followed_open_loop() -> None:
+    """The SCARA's density plan, simulated from its voltages, keeps within 1e-6 rad of it.
+
+    Its start from rest turns within a fraction of a millisecond, faster than the voltage's
+    1 kHz samples: the simulation's voltage spline must resolve it.
+    """
+    robot = planner.load_robot(SCARA_YAML)
+    result = planner.plan(robot, options=PlanOptions(method="density"))
+    assert result.verification.ok
+    assert result.simulation.max_joint_deviation < 1e-6
+    assert result.simulation.max_tool_deviation < 1e-6
 
 
 def test_density_options_checked() -> None:

@@ -12,8 +12,10 @@ integrator's error growing with the tolerance: test_default_tolerances. What rem
 plan and simulation is (i) the integrator's error, which the tolerances keep near 1e-9 rad
 (measured with CVODES on the 30 s plan: 5.1e-10 rad at rtol 1e-10, 9.4e-12 rad at 1e-12; it
 shrinks with the tolerance, so it is integration error, not a model mismatch); (ii) the
-piecewise-cubic splines of the voltage, sampled at 1 kHz and denser where friction turns
-(without that refinement the optimised plan drifts by 5.9e-7 rad; with it 8.9e-10 rad); (iii)
+piecewise-cubic splines of the voltage, sampled at 1 kHz, denser where friction turns
+(without that refinement the optimised plan drifts by 5.9e-7 rad; with it 8.9e-10 rad), and
+halved wherever the spline misses a sample interval's midpoint (a density plan's sub-millisecond
+start from rest: test_voltage_spline_resolves_a_bump_between_samples); (iii)
 the cubic B-spline interpolation of the path tables on 2001 nodes (relative error ~h⁴ ≈ 1e-11).
 None of these is amplified: under voltage drive the back-EMF is a strong viscous damper (N² K_m
 K_b / R ≈ 55 N m s/rad at the shoulder, 1.1 at the elbow), so velocity errors decay within a
@@ -46,7 +48,15 @@ from planner.kinematics import solve_joint_path
 from planner.paths import make_path
 from planner.result import Plan
 from planner.robot import Robot, load_robot
-from planner.simulate import ArmModel, LapackRadau, PiecewiseCubic, SimulationResult, simulate
+from planner.simulate import (
+    SIGNAL_TOLERANCE,
+    ArmModel,
+    LapackRadau,
+    PiecewiseCubic,
+    SimulationResult,
+    _plan_signals,
+    simulate,
+)
 
 JOINT_BOUND = 1e-6  # rad, see the module docstring
 PRECISE = {"rtol": 1e-10, "atol": 1e-12}  # the tolerances the module docstring's figures use
@@ -66,6 +76,15 @@ class ScaledVoltage:
     def sample_at(self, t: np.ndarray, kinematics: bool = True) -> Any:
         tr = self.plan.sample_at(t, kinematics=kinematics)
         return dataclasses.replace(tr, voltage=tr.voltage * self.factor)
+
+
+class FastStart(ScaledVoltage):
+    """A plan whose voltage gains a bump (V) at the start, narrower than the 1 kHz samples."""
+
+    def sample_at(self, t: np.ndarray, kinematics: bool = True) -> Any:
+        tr = self.plan.sample_at(t, kinematics=kinematics)
+        bump = self.factor * (t / 1e-4) * np.exp(-t / 1e-4)  # peaks at t = 0.1 ms
+        return dataclasses.replace(tr, voltage=tr.voltage + bump[:, None])
 
 
 @pytest.fixture(scope="module")
@@ -419,3 +438,18 @@ def test_lapack_radau_is_scipys_radau(scara: Robot) -> None:
     assert ref.status == fast.status == 0
     assert (ref.nfev, ref.njev, ref.nlu) == (fast.nfev, fast.njev, fast.nlu)
     np.testing.assert_allclose(fast.y, ref.y, rtol=1e-12, atol=1e-15)
+
+
+def test_voltage_spline_resolves_a_bump_between_samples(
+    scara: Robot, scara_dyn: PathDynamics
+) -> None:
+    """A 0.1 ms voltage bump at the start: the spline halves its samples until it meets it."""
+    plan = FastStart(hand_plan(scara, scara_dyn, 8.3), 5.0)
+    u, _, _, n = _plan_signals(plan, 1000.0, 2001, 20)
+    t = np.linspace(0.0, 3e-3, 3001)
+    exact = np.nan_to_num(plan.sample_at(t, kinematics=False).voltage)
+    peak = np.abs(np.nan_to_num(plan.sample_at(np.linspace(0, 8.3, 8301), False).voltage)).max()
+    # The midpoints are met within SIGNAL_TOLERANCE of the peak; between them, within a few.
+    assert np.abs(u(t) - exact).max() < 10 * SIGNAL_TOLERANCE * peak
+    *_, n_plain = _plan_signals(hand_plan(scara, scara_dyn, 8.3), 1000.0, 2001, 20)
+    assert n > n_plain  # samples were added, not spread
