@@ -79,8 +79,8 @@ def padded(a: np.ndarray, size: int) -> np.ndarray:
                                                                      axis=0)])
 
 
-#: Batches above this many points are evaluated in chunks of it: mapping a function over n
-#: points costs more than linearly in n, evaluating the map linearly.
+#: Batches above this many points are evaluated in chunks of it: building a map over n points
+#: costs more than linearly in n; evaluating it costs linearly.
 MAX_BATCH = 2048
 
 
@@ -94,8 +94,9 @@ def call_batched(
 
     Args:
         mapped: The function mapped over a given number of points (a cached lookup).
-        args: Each input's values per point, (count,) or (count, ...): point k's values are
-            ``a[k]`` (flattened in C order).
+        args: Each input's values per point, (count,) for a scalar input or (count, n) for a
+            vector one: point k's values are ``a[k]``. (A matrix input would need its points
+            as (count, cols, rows): CasADi reads a point column-major.)
         count: The number of points.
 
     Returns:

@@ -141,13 +141,19 @@ class DensityTiming(Timing):
     def breakpoints(self, x: np.ndarray | None = None) -> np.ndarray:
         """τ = t(s_k)/t_f of the density's knots s_k, where γ's fourth derivative jumps.
 
-        Without x only the ends are known: the knots' times move with the coefficients.
+        Args:
+            x: The coefficients (s). Without them only the ends are known: the knots' times
+                move with the coefficients.
+
+        Returns:
+            0, the inner knots' τ (increasing: T > 0), 1.
         """
         if x is None:
             return super().breakpoints()
         clock = self.spline(x).antiderivative()
-        tau = clock(np.unique(self.knots)) / self.total(x)
-        return np.unique(np.clip(np.concatenate([[0.0, 1.0], tau]), 0.0, 1.0))
+        inner = np.unique(self.knots)[1:-1]
+        # Relative to the clock's own end, and the ends exact: no sliver of a piece at τ ≈ 1.
+        return np.concatenate([[0.0], clock(inner) / clock(1.0), [1.0]])
 
     def affine(self, tau: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """Not defined: γ is not affine in the density's coefficients."""

@@ -518,7 +518,8 @@ def _breaks(plan: Plan) -> np.ndarray:
     """Times (s) where the planned signals may lose smoothness: the timing's breakpoints.
 
     A degree-5 B-spline timing is C⁴ in t, so U (which holds γ⃛ through dT_c/dt) is only C¹
-    across its knots; between them every signal is smooth. Polynomial timings have none.
+    across its knots; a path-domain density's γ⁗ jumps at its knots' times, so U is only C⁰
+    there. Between them every signal is smooth. Polynomial timings have none.
     """
     breaks = plan.timing.breakpoints(plan.params)
     return np.unique(np.concatenate([[0.0, 1.0], breaks])) * plan.t_f
@@ -652,25 +653,38 @@ def _refine_signals(
 ) -> None:
     """Halve the sample intervals whose midpoint each piece's spline misses by over tol.
 
-    Updates the pieces' times, values and splines in place. Only the halves of an interval
-    halved in one round are checked in the next. Stops when every midpoint is met, after
-    SIGNAL_ROUNDS rounds, or at MAX_SIGNAL_SAMPLES samples (logged).
+    Only the halves of an interval halved in one round are checked in the next (a refit
+    moves a not-a-knot spline elsewhere in its piece too, but far less than at the halved
+    interval). Stops when every checked midpoint is met, after SIGNAL_ROUNDS rounds, or when
+    the halvings would pass MAX_SIGNAL_SAMPLES samples (the last two logged).
+
+    Args:
+        plan: The plan (sample_at).
+        pieces: Sample times (s) per piece between the timing's breakpoints; updated.
+        values: The signals at them, (len(times), 2 nq) per piece (V, then N m); updated.
+        splines: Each piece's cubic spline of its values; updated.
+        tol: Per signal column, the miss allowed at a midpoint (V, then N m).
     """
     check = [np.ones(ts.size - 1, dtype=bool) for ts in pieces]
     total = sum(ts.size for ts in pieces)
     for _ in range(SIGNAL_ROUNDS):
         mids = [0.5 * (ts[1:] + ts[:-1])[m] for ts, m in zip(pieces, check, strict=True)]
-        n_mid = sum(m.size for m in mids)
-        if n_mid == 0:
+        if not any(m.size for m in mids):
             return
-        if total + n_mid > MAX_SIGNAL_SAMPLES:
-            break
         exact = np.split(_signal_values(plan, np.concatenate(mids)),
                          np.cumsum([m.size for m in mids])[:-1])
-        for k, (ts, v, tm, ve) in enumerate(zip(pieces, values, mids, exact, strict=True)):
-            if not tm.size:
-                continue
-            miss = (np.abs(splines[k](tm) - ve) > tol).any(axis=1)
+        misses = [(np.abs(sp(tm) - ve) > tol).any(axis=1) if tm.size else np.zeros(0, bool)
+                  for sp, tm, ve in zip(splines, mids, exact, strict=True)]
+        added = sum(int(m.sum()) for m in misses)
+        if added == 0:
+            return
+        if total + added > MAX_SIGNAL_SAMPLES:
+            log.info("simulation: the planned signals' spline stays coarser where it misses "
+                     "%d midpoints: halving them would pass %d samples", added,
+                     MAX_SIGNAL_SAMPLES)
+            return
+        for k, (ts, v, tm, ve, miss) in enumerate(zip(pieces, values, mids, exact, misses,
+                                                      strict=True)):
             check[k] = np.zeros(ts.size - 1 + int(miss.sum()), dtype=bool)
             if not miss.any():
                 continue
@@ -682,11 +696,9 @@ def _refine_signals(
             new_at = np.flatnonzero(order >= ts.size)
             check[k][new_at - 1] = True
             check[k][new_at] = True
-            total += int(miss.sum())
-    if any(m.any() for m in check):
-        log.info("simulation: the planned voltage's spline was still being refined at %d "
-                 "samples (%d rounds at most); the simulation is driven by it as it is",
-                 total, SIGNAL_ROUNDS)
+        total += added
+    log.info("simulation: the planned signals' spline was still being refined at %d samples "
+             "after %d rounds; the simulation is driven by it as it is", total, SIGNAL_ROUNDS)
 
 
 def prepare(robot: Any) -> arm_ode.ArmOde | None:

@@ -69,7 +69,9 @@ def test_breakpoints_are_the_times_of_the_knots() -> None:
     knots = np.unique(timing.knots)
     expected = [quad(density, 0.0, k, points=knots[(knots > 0) & (knots < k)], epsabs=1e-14,
                      epsrel=1e-13)[0] / t_f for k in knots]
-    np.testing.assert_allclose(timing.breakpoints(c), expected, rtol=1e-12, atol=1e-14)
+    tau = timing.breakpoints(c)
+    np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-14)
+    assert tau[0] == 0.0 and tau[-1] == 1.0 and np.diff(tau).min() > 0.01
     np.testing.assert_array_equal(timing.breakpoints(), [0.0, 1.0])
 
 
@@ -107,8 +109,9 @@ def test_density_method_rail_against_ruckig(tmp_path, d) -> None:
     assert result.lower_bound <= exact * (1 + 1e-9)
 
 
+@pytest.mark.slow
 def test_density_plan_is_followed_open_loop() -> None:
-    """The SCARA's density plan, simulated from its voltages, keeps within 1e-6 rad of it.
+    """The SCARA's density plan, simulated from its voltages, keeps within 1e-6 rad (1e-6 m).
 
     Its start from rest turns within a fraction of a millisecond, faster than the voltage's
     1 kHz samples: the simulation's voltage spline must resolve it.

@@ -79,11 +79,14 @@ class ScaledVoltage:
 
 
 class FastStart(ScaledVoltage):
-    """A plan whose voltage gains a bump (V) at the start, narrower than the 1 kHz samples."""
+    """A plan whose voltage gains a bump at the start, narrower than the 1 kHz samples.
+
+    The bump is factor (t/0.1 ms) exp(−t/0.1 ms): its peak, factor/e V, is at 0.1 ms.
+    """
 
     def sample_at(self, t: np.ndarray, kinematics: bool = True) -> Any:
         tr = self.plan.sample_at(t, kinematics=kinematics)
-        bump = self.factor * (t / 1e-4) * np.exp(-t / 1e-4)  # peaks at t = 0.1 ms
+        bump = self.factor * (t / 1e-4) * np.exp(-t / 1e-4)
         return dataclasses.replace(tr, voltage=tr.voltage + bump[:, None])
 
 
