@@ -32,14 +32,13 @@ import casadi as ca
 import numpy as np
 from scipy.interpolate import BSpline
 
-from planner import backend
 from planner.dynamics import PathDynamics
 from planner.errors import SolverError
 from planner.golden import golden_maxima
 from planner.limits import Limit, pointwise_limits, rms_limits
 from planner.numeric_rows import SampleValues, assembly_pattern
 from planner.paths import smoothstep7
-from planner.problem import numeric_limits_at_sample, quadrature_weights, sample_derivatives
+from planner.problem import limits_at, quadrature_weights, sample_derivatives
 from planner.result import LimitResult
 from planner.slp import CONVERGED, solve_slp
 from planner.timing import Timing
@@ -309,7 +308,6 @@ class DenseCheck:
         self.dynamics, self.timing = dynamics, timing
         self.limits: list[Limit] = pointwise_limits(dynamics.robot)
         self.rms: list[Limit] = rms_limits(dynamics.robot)
-        self.fn = numeric_limits_at_sample(dynamics)
 
     def at(self, c: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Normalised limits (L, len(s)), RMS integrands (R, len(s)) and T at s."""
@@ -317,12 +315,8 @@ class DenseCheck:
         density = self.timing.spline(c)
         T = [density(s, nu=r) for r in range(3)]
         d = chain([self.timing.gamma_end * p for p in P[1:]], *T)
-        args = [self.timing.gamma_end * P[0], *d, np.ones(s.size)]
-        lim, sq = backend.call_batched(
-            lambda size: self.dynamics.mapped("path_domain_limits", lambda: self.fn, size),
-            args, s.size)
-        L, R = len(self.limits), len(self.rms)
-        return lim.reshape(L, s.size, order="F"), sq.reshape(R, s.size, order="F"), T[0]
+        lim, sq = limits_at(self.dynamics, [self.timing.gamma_end * P[0], *d, np.ones(s.size)])
+        return lim, sq, T[0]
 
     def peaks(self, c: np.ndarray, nodes: np.ndarray, factor: int,
               above: float) -> tuple[np.ndarray, float, np.ndarray, np.ndarray, np.ndarray]:

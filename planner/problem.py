@@ -337,6 +337,20 @@ def _mapped(dynamics: PathDynamics, size: int, numeric: bool = True) -> ca.Funct
     return dynamics.mapped("limits_at_sample", lambda: sample_functions(dynamics)[1], size)
 
 
+def limits_at(dynamics: PathDynamics, z: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised pointwise limits (L, K) and RMS integrands I²/Ī² (R, K) at K samples.
+
+    Args:
+        dynamics: The path dynamics.
+        z: The inputs of ``limits_at_sample`` per sample, (K,) each: γ, γ_τ, γ_ττ, γ_τττ and
+            t_f (s). With t_f = 1 the τ-derivatives are time derivatives (/s, /s², /s³).
+    """
+    K = z[0].size
+    fn = numeric_limits_at_sample(dynamics)
+    lim, sq = backend.call_batched(lambda size: _mapped(dynamics, size), z, K)
+    return lim.reshape(fn.nnz_out(0), K, order="F"), sq.reshape(fn.nnz_out(1), K, order="F")
+
+
 @dataclass
 class SampledLimits:
     """A timing family's limits on a path, evaluated numerically at any τ.
@@ -364,12 +378,9 @@ class SampledLimits:
             tau: Where (normalised time in [0, 1]).
         """
         d = self.timing.derivatives(x, tau)
-        K = tau.size
         g = np.clip(np.asarray(d[0], dtype=float).ravel(), 0.0, self.timing.gamma_end)
-        args = [g, *[np.asarray(d[r], dtype=float).ravel() for r in (1, 2, 3)], np.full(K, t_f)]
-        lim, sq = backend.call_batched(lambda size: _mapped(self.dynamics, size), args, K)
-        return (lim.reshape(len(self.limits), K, order="F"),
-                sq.reshape(len(self.rms), K, order="F"))
+        return limits_at(self.dynamics, [g, *[np.asarray(d[r], dtype=float).ravel()
+                                              for r in (1, 2, 3)], np.full(tau.size, t_f)])
 
 
 def sampled_limits(dynamics: PathDynamics, timing: Timing, tau: np.ndarray) -> SampledLimits:
