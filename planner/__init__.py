@@ -4,7 +4,16 @@ Pipeline: robot (URDF + YAML) → path r(γ) → joint path q(γ) → dynamics t
 → problem → solve → verify → export.
 """
 
-from planner.errors import (
+import numpy  # noqa: F401  (first, so that only the submodules deferred below wait)
+
+from planner import deferred
+
+# scipy's array-API layer reads every name of numpy's namespace, which imports these two
+# lazily loaded submodules; the planner never uses them.
+deferred.defer("numpy.f2py")
+deferred.defer("numpy.testing")
+
+from planner.errors import (  # noqa: E402
     ConfigError,
     InfeasibleError,
     KinematicsError,
@@ -13,9 +22,9 @@ from planner.errors import (
     PlannerError,
     SolverError,
 )
-from planner.result import Plan
-from planner.robot import Robot, load_robot
-from planner.solve import BSplineOptions, DensityOptions, PaperOptions, PlanOptions, plan
+from planner.result import Plan  # noqa: E402
+from planner.robot import Robot, load_robot  # noqa: E402
+from planner.solve import BSplineOptions, DensityOptions, PaperOptions, PlanOptions, plan  # noqa: E402
 
 __all__ = [
     "BSplineOptions",

@@ -120,7 +120,7 @@ class Compilation:
         self.lib = cache_dir() / f"{fn.name()}.so"
         self._done: ca.Function | None = None
         self._proc: subprocess.Popen | None = None
-        self._tmp: tempfile.TemporaryDirectory | None = None
+        self._tmp: weakref.finalize | None = None  # removes the compiler's folder
         self._out = self.lib
         self._started = time.perf_counter()
         self._pid = os.getpid()  # a forked child must not wait for (or move) its compile
@@ -157,10 +157,13 @@ class Compilation:
     def _start(self, source: str) -> None:
         """Write the source and start the compiler on it."""
         self.lib.parent.mkdir(parents=True, exist_ok=True)
-        self._tmp = tempfile.TemporaryDirectory(dir=self.lib.parent)
-        src = Path(self._tmp.name) / "fn.c"
+        folder = tempfile.mkdtemp(dir=self.lib.parent)
+        # Not a TemporaryDirectory: a forked child dropping its copy of this job would remove
+        # the folder under the parent's compiler.
+        self._tmp = weakref.finalize(self, _remove_folder, folder, self._pid)
+        src = Path(folder) / "fn.c"
         src.write_text(source)
-        self._out = Path(self._tmp.name) / self.lib.name
+        self._out = Path(folder) / self.lib.name
         self._proc = subprocess.Popen([*self.cc, *self.flags, str(src), "-o", str(self._out)],
                                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                       text=True)
@@ -219,7 +222,7 @@ class Compilation:
         """Remove the compiler's temporary folder, if any."""
         _running.discard(self)
         if self._tmp is not None:
-            self._tmp.cleanup()
+            self._tmp()
             self._tmp = None
 
     def abandon(self) -> None:
@@ -245,6 +248,12 @@ class Compilation:
                    f"is slower; set {ENV_SWITCH}=0 to skip compiling, or check {self.lib.parent}")
         self._done = self.fn
         return self.fn
+
+
+def _remove_folder(folder: str, owner: int) -> None:
+    """Remove a compiler's folder, only in the process that made it (``owner``, a pid)."""
+    if os.getpid() == owner:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 #: Compilations whose compiler may still be running (see :func:`abandon_running`).

@@ -7,6 +7,7 @@ compiler against each other.
 
 from __future__ import annotations
 
+import gc
 import logging
 import subprocess
 from pathlib import Path
@@ -166,6 +167,32 @@ def test_a_forked_child_leaves_the_compile_to_its_parent(
 
 
 @needs_compiler
+def test_a_forked_child_that_drops_its_copy_of_a_compile_leaves_its_folder(cache: Path) -> None:
+    # A child forked while the compiler runs (the coarse bound grid, the simulation) drops
+    # its copy of the job once it has settled for the interpreted function; the parent's
+    # compiler must still find its folder.
+    x = ca.SX.sym("x", 3)
+    fn = ca.Function("forked_drop_probe", [x], [ca.cos(x) * ca.sumsqr(x)], ["x"], ["y"])
+    job = codegen.Compilation(fn)
+    assert job._proc is not None, "the compiler should still be running"
+    folder = job._out.parent
+    pid = codegen.os.fork()
+    if pid == 0:  # the child: settle, drop the job, collect, and leave without cleanup
+        code = 0
+        try:
+            code = 0 if job.result() is fn else 1
+            del job
+            gc.collect()
+        finally:
+            codegen.os._exit(code)
+    _, status = codegen.os.waitpid(pid, 0)
+    assert codegen.os.waitstatus_to_exitcode(status) == 0
+    assert folder.is_dir(), "the child removed the parent's compiler folder"
+    compiled = job.result()
+    assert compiled is not fn and job.lib.exists() and not folder.exists()
+
+
+@needs_compiler
 def test_companions_are_compiled_and_checked_with_the_function(cache: Path) -> None:
     # A hand-written Jacobian named jac_<name> becomes the external's Jacobian; the level is
     # part of the library's key; a companion that disagrees with the library is caught.
@@ -198,7 +225,7 @@ def test_abandon_running_stops_the_compiler_and_removes_its_folder(
     monkeypatch.setenv("CC", str(slow))
     x = ca.SX.sym("x", 2)
     job = codegen.Compilation(ca.Function("abandoned_probe", [x], [ca.cos(x)], ["x"], ["y"]))
-    proc, folder = job._proc, Path(job._tmp.name)
+    proc, folder = job._proc, job._out.parent
     assert proc is not None and proc.poll() is None and folder.exists()
     codegen.abandon_running()
     assert proc.poll() is not None  # stopped, not left to run for a minute
