@@ -109,7 +109,6 @@ import ruckig
 from planner import deferred
 from planner.dynamics import PathDynamics
 from planner.errors import InfeasibleError, SolverError
-from planner.forked import ForkedCall
 from planner.limits import (
     AccelerationBound,
     Dropped,
@@ -832,13 +831,6 @@ def _bound_on_grid(
     return _GridBound(gamma, R, t, used, kept, rows, history)
 
 
-def _grid_time(
-    dynamics: PathDynamics, gridpoints: int, scheme: str, passes: int, tolerance: float
-) -> float:
-    """The refined relaxation's time (s) on a uniform grid (see :func:`_bound_on_grid`)."""
-    return _bound_on_grid(dynamics, gridpoints, scheme, passes, tolerance).history[-1]
-
-
 def _limit(value: float | None) -> float | None:
     """A limit as given, or None when absent or infinite (no bound)."""
     if value is None or math.isinf(value):
@@ -1014,18 +1006,12 @@ def lower_bound(
     """
     t0 = time.perf_counter()
     check_at_rest(dynamics.tables, dynamics.robot, dynamics.gamma)
-    coarse, n_coarse = None, None
+    fine = _bound_on_grid(dynamics, gridpoints, scheme, passes, tolerance)
+    t_coarse = None
+    n_coarse = None
     if compare_gridpoints is not None:
         n_coarse = max(3, gridpoints // 2) if compare_gridpoints == -1 else compare_gridpoints
-        # Only a check of the discretisation, independent of the fine grid: solved beside it.
-        coarse = ForkedCall(_grid_time, dynamics, n_coarse, scheme, passes, tolerance,
-                            name="bound-coarse-grid")
-    try:
-        fine = _bound_on_grid(dynamics, gridpoints, scheme, passes, tolerance)
-        t_coarse = None if coarse is None else coarse.result()
-    finally:
-        if coarse is not None:
-            coarse.close()
+        t_coarse = _bound_on_grid(dynamics, n_coarse, scheme, passes, tolerance).history[-1]
     sd = np.sqrt(fine.R)
     toppra_t_f = float(fine.t[-1])
     joint_times, joint_methods = joint_rest_to_rest_times(dynamics)

@@ -17,7 +17,6 @@ import pytest
 import ruckig
 from conftest import DATA, SCARA_YAML, hand_plan, rail_robot, ruckig_duration
 
-from planner import forked
 from planner.bound import (
     BoundResult,
     lower_bound,
@@ -168,18 +167,6 @@ def test_discretisation_change_is_small(scara_bound: BoundResult) -> None:
     assert scara_bound.coarse_gridpoints == 500
     assert scara_bound.discretisation_change < 1e-3
     assert scara_bound.t_f_coarse <= scara_bound.t_f * (1 + 1e-6)
-
-
-def test_the_coarse_check_beside_the_fine_grid_is_the_coarse_grid_solved_alone(
-    scara_dyn: PathDynamics, scara_bound: BoundResult, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    # The coarse grid is solved in a forked process (planner.forked) where it can be: the
-    # same numbers as in this process, and as the 500-point grid solved as the fine one.
-    alone = lower_bound(scara_dyn, 500, compare_gridpoints=None)
-    assert scara_bound.t_f_coarse == alone.toppra_t_f
-    monkeypatch.setattr(forked, "can_fork", lambda: False)
-    here = lower_bound(scara_dyn)
-    assert (here.t_f, here.t_f_coarse) == (scara_bound.t_f, scara_bound.t_f_coarse)
 
 
 @pytest.mark.slow
