@@ -351,20 +351,22 @@ def write_outputs(plan: Plan, traj: Trajectory, args: argparse.Namespace, stagin
                   worker: figure_jobs.FigureWorker | None = None) -> None:
     """Stage the CSV, the figures, the page and the joint trajectory (the report is last).
 
-    The figures render in the worker forked before the plan (planner.figure_jobs), or in
-    processes forked now without one, while the rest is written here.
+    The figures and the page render in the worker forked before the plan
+    (planner.figure_jobs), or in processes forked now without one, while the rest is
+    written here; the page alone (``--no-plots``) is written here.
     """
     figures = None
     if not args.no_plots:
         figures = figure_jobs.start_figures(
-            plan, traj, staging, workers=figure_jobs.FIGURE_WORKERS if worker is None else worker)
+            plan, traj, staging, workers=figure_jobs.FIGURE_WORKERS if worker is None else worker,
+            page=args.html)
     try:
         export.write_trajectory_csv(traj, plan.robot, plan.path.unit,
                                     staging / export.TRAJECTORY_FILE)
-        if args.html:
+        if args.html and figures is None:
             from planner import viewer
 
-            viewer.write_html(plan, traj, staging / "playback.html")
+            viewer.write_html(plan, traj, staging / figure_jobs.PAGE)
         if joint_trajectory is not None:
             export.write_joint_trajectory(traj, joint_trajectory)
         if figures is not None:
@@ -479,8 +481,8 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         OSError: If an output cannot be written.
     """
     start = time.monotonic()
-    # The figure worker imports the plotting stack while the plan is made.
-    worker = None if args.no_plots else figure_jobs.FigureWorker()
+    # The figure worker imports the plotting stack (and meshcat) while the plan is made.
+    worker = None if args.no_plots else figure_jobs.FigureWorker(page=args.html)
     try:
         return _run(args, argv, start, worker)
     finally:

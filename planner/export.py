@@ -228,6 +228,20 @@ def _signals_held() -> Any:
             signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
+#: Key frames per second of the playback page's animation (planner.viewer).
+PLAYBACK_FPS = 30.0
+
+
+def playback_frames(plan: Plan) -> Trajectory:
+    """The plan at the playback animation's key frames: evenly spaced from 0 to t_f (s).
+
+    At least PLAYBACK_FPS a second, both ends included. Here, not in planner.viewer, so
+    that a process that has not imported meshcat can sample them for one that has.
+    """
+    n = max(2, int(np.ceil(plan.t_f * PLAYBACK_FPS)) + 1)
+    return plan.sample_at(np.linspace(0.0, plan.t_f, n))
+
+
 def joint_units(robot: Robot) -> dict[str, tuple[str, str]]:
     """Per joint, the units of its coordinate and of its generalised force.
 

@@ -36,7 +36,7 @@ import umsgpack
 
 from planner import deferred
 from planner.errors import ModelError, PlannerError
-from planner.export import atomic_write_text
+from planner.export import PLAYBACK_FPS, atomic_write_text, playback_frames
 from planner.result import Plan, Trajectory
 
 # pinocchio.visualize imports every viewer it has; one of them imports trimesh, which the
@@ -53,7 +53,7 @@ with warnings.catch_warnings():
 
 log = logging.getLogger(__name__)
 
-FPS = 30.0  # animation key frames per second
+FPS = PLAYBACK_FPS  # animation key frames per second
 TRACE_SEGMENTS = 150  # pieces of the tool's trace that appear one after the other
 ROOT = "planner"
 PATH_COLOR = 0x2060D0
@@ -284,23 +284,24 @@ def _trace_chunks(trace: np.ndarray, t: np.ndarray) -> list[tuple[float, np.ndar
     return [(float(t[b]), trace[a : b + 1]) for a, b in itertools.pairwise(bounds)]
 
 
-def record_animation(scene: Scene, plan: Plan, traj: Trajectory) -> Animation:
+def record_animation(scene: Scene, plan: Plan, traj: Trajectory,
+                     key: Trajectory | None = None) -> Animation:
     """A looping animation of the plan in real time: link poses, marker, growing trace.
 
     Args:
         scene: The scene built by :func:`build_scene`.
         plan: The plan.
         traj: The plan sampled in time.
+        key: The plan at its key frames (planner.export.playback_frames), sampled here if
+            None.
 
     Returns:
         The animation (key frames at FPS; times in frames, as meshcat expects).
     """
     vis = scene.vis
     anim = Animation(default_framerate=FPS)
-    n = max(2, int(np.ceil(plan.t_f * FPS)) + 1)
-    times = np.linspace(0.0, plan.t_f, n)
-    key = plan.sample_at(times)
-    for t, q, p in zip(times, key.q, key.ee, strict=True):
+    key = playback_frames(plan) if key is None else key
+    for t, q, p in zip(key.t, key.q, key.ee, strict=True):
         with anim.at_frame(vis, float(t * FPS)) as frame:
             for name, T in _geometry_transforms(scene, q).items():
                 frame[ROOT][name].set_transform(T)
@@ -328,13 +329,15 @@ def playback_info(plan: Plan, anim: Animation) -> dict[str, Any]:
     }
 
 
-def write_html(plan: Plan, traj: Trajectory, path: Path) -> Path:
+def write_html(plan: Plan, traj: Trajectory, path: Path, key: Trajectory | None = None) -> Path:
     """Write a self-contained page that plays the plan in real time, looping, offline.
 
     Args:
         plan: The plan.
         traj: The plan sampled in time (the trace is drawn at its samples).
         path: The HTML file.
+        key: The plan at its key frames (planner.export.playback_frames): given, the plan's
+            dynamics tables are not needed here.
 
     Returns:
         The file written.
@@ -342,7 +345,7 @@ def write_html(plan: Plan, traj: Trajectory, path: Path) -> Path:
     recorder = SceneRecorder()
     vis = meshcat.Visualizer(window=recorder)
     scene = build_scene(plan, traj, vis)
-    anim = record_animation(scene, plan, traj)
+    anim = record_animation(scene, plan, traj, key)
     vis.set_animation(anim, play=True, repetitions=float("inf"))
     caption = (
         f"{plan.robot.name}: {plan.path.kind} path, {plan.method} timing, "

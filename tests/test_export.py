@@ -6,6 +6,7 @@ import csv
 import json
 import logging
 import os
+import uuid
 from pathlib import Path
 
 import conftest
@@ -14,7 +15,7 @@ import numpy as np
 import pytest
 from conftest import REPORT_KEYS, SCARA_YAML, scara_config, write_config
 
-from planner import export, figure_jobs
+from planner import export, figure_jobs, viewer
 from planner.dynamics import build_path_dynamics
 from planner.forked import can_fork
 from planner.kinematics import IKOptions, solve_joint_path
@@ -256,6 +257,29 @@ def test_figures_in_workers_match_those_rendered_here(
     assert [f.parent for f in there] == [tmp_path / "there"] * len(there)
     for a, b in zip(here, there, strict=True):
         assert a.read_bytes() == b.read_bytes(), a.name
+
+
+@pytest.mark.skipif(not can_fork(), reason="cannot fork here: no workers")
+def test_the_page_rendered_with_the_figures_is_the_page_written_here(
+    plan: Plan, tmp_path: Path, caplog: pytest.LogCaptureFixture,
+    monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The worker forked before the plan receives it without its dynamics tables, and the
+    # key frames sampled here: it writes the page viewer.write_html writes here (meshcat's
+    # object ids, new each run, are held fixed; the children inherit that).
+    monkeypatch.setattr(uuid, "uuid1", lambda: uuid.UUID(int=0))
+    traj = plan.sample(RATE)
+    (tmp_path / "here").mkdir()
+    (tmp_path / "there").mkdir()
+    here = viewer.write_html(plan, traj, tmp_path / "here" / figure_jobs.PAGE)
+    worker = figure_jobs.FigureWorker(2, page=True)
+    with caplog.at_level(logging.INFO, logger="planner.forked"):
+        files = figure_jobs.start_figures(plan, traj, tmp_path / "there", worker,
+                                          page=True).result()
+    assert "running here" not in caplog.text  # the worker rendered them all
+    assert [f.name for f in files] == figure_jobs.outputs(page=True)
+    assert files[-1] == tmp_path / "there" / figure_jobs.PAGE
+    assert files[-1].read_bytes() == here.read_bytes()
 
 
 def test_figure_groups_cover_every_figure_once_and_balance_their_cost() -> None:
