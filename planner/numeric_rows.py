@@ -26,8 +26,8 @@ from planner.timing import Timing
 
 
 def assembly_pattern(rows: np.ndarray, cols: np.ndarray,
-                     shape: tuple[int, int]) -> tuple[np.ndarray, ca.Sparsity]:
-    """The CSC sparsity of a matrix assembled entry by entry, and the order of its values.
+                     shape: tuple[int, int]) -> tuple[np.ndarray, scipy.sparse.csc_matrix]:
+    """The CSC pattern of a matrix assembled entry by entry, and the order of its values.
 
     Args:
         rows: Row of each entry, in the order the values will be assembled.
@@ -35,7 +35,7 @@ def assembly_pattern(rows: np.ndarray, cols: np.ndarray,
         shape: The matrix's shape.
 
     Returns:
-        (perm, sparsity): ``ca.DM(sparsity, values[perm])`` is the matrix.
+        (perm, pattern): ``assemble(pattern, values[perm])`` is the matrix.
 
     Raises:
         ValueError: If two entries fall on the same place.
@@ -44,8 +44,18 @@ def assembly_pattern(rows: np.ndarray, cols: np.ndarray,
                                     shape=shape).tocsc()
     if order.nnz != rows.size:
         raise ValueError("Jacobian assembly: two entries fall on the same place")
-    return (order.data.astype(int) - 1,
-            ca.Sparsity(shape[0], shape[1], order.indptr.tolist(), order.indices.tolist()))
+    order.sort_indices()
+    return order.data.astype(int) - 1, order
+
+
+def assemble(pattern: scipy.sparse.csc_matrix, values: np.ndarray) -> scipy.sparse.csc_matrix:
+    """The matrix of ``pattern`` (:func:`assembly_pattern`) with these values, in CSC order.
+
+    A scipy matrix, not a CasADi one: converting tens of thousands of values to a CasADi DM
+    and back costs far more than the LP that reads them (planner.slp).
+    """
+    return scipy.sparse.csc_matrix((values, pattern.indices, pattern.indptr),
+                                   shape=pattern.shape)
 
 
 class SampleValues:
@@ -159,8 +169,8 @@ class NumericRows:
         tables = self.per_sample.tables(z[0])
         return self.per_sample(tables, [z[1], z[2], z[3], np.full(self.K, t_f)])
 
-    def __call__(self, w: Any, p: Any = None) -> tuple[np.ndarray, ca.DM]:
-        """The rows and their Jacobian at the scaled unknowns w."""
+    def __call__(self, w: Any, p: Any = None) -> tuple[np.ndarray, scipy.sparse.csc_matrix]:
+        """The rows and their Jacobian (CSC) at the scaled unknowns w."""
         w = np.asarray(w, dtype=float).ravel()
         x_hat, t_hat = w[: self.n], float(w[self.n])
         phi, jac = self.samples(x_hat * self.s_p, t_hat * self.s_t)
@@ -182,7 +192,7 @@ class NumericRows:
             g.append(m @ x_hat + o)
             vals.append(m.data)
         values = np.concatenate(vals)
-        return np.concatenate(g), ca.DM(self.sparsity, values[self.perm])
+        return np.concatenate(g), assemble(self.sparsity, values[self.perm])
 
 
-__all__ = ["NumericRows", "SampleValues", "assembly_pattern"]
+__all__ = ["NumericRows", "SampleValues", "assemble", "assembly_pattern"]

@@ -28,15 +28,15 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-import casadi as ca
 import numpy as np
+import scipy.sparse
 from scipy.interpolate import BSpline
 
 from planner.dynamics import PathDynamics
 from planner.errors import SolverError
 from planner.golden import golden_maxima
 from planner.limits import Limit, pointwise_limits, rms_limits
-from planner.numeric_rows import SampleValues, assembly_pattern
+from planner.numeric_rows import SampleValues, assemble, assembly_pattern
 from planner.paths import smoothstep7
 from planner.problem import limits_at, quadrature_weights, sample_derivatives
 from planner.result import LimitResult
@@ -251,8 +251,8 @@ class NodeRows:
         phi, jac = self.per_sample(self.tables, [*chain(self.G, *T), np.ones(self.s.size)])
         return phi, jac[:, 1:4], T, chain_partials(self.G, *T)
 
-    def __call__(self, w: Any, p: Any = None) -> tuple[np.ndarray, ca.DM]:
-        """The rows and their Jacobian (``jac_g(w, p) -> (g, J)``) at scaled unknowns w."""
+    def __call__(self, w: Any, p: Any = None) -> tuple[np.ndarray, scipy.sparse.csc_matrix]:
+        """The rows and their Jacobian (``jac_g(w, p) -> (g, J)``, CSC) at scaled unknowns w."""
         w = np.asarray(w, dtype=float).ravel()
         c, t_f = w[:-1] * self.scale, w[-1] * self.scale
         L, R, n = self.L, self.R, self.timing.n_params
@@ -272,7 +272,7 @@ class NodeRows:
         rms_rows[R, :n], rms_rows[R, n] = -self.integrals, 1.0
         values = np.concatenate([point, (rms_rows * self.scale).ravel()])
         g = np.concatenate([phi[:L].T.ravel(), g_rms, [t_f - self.integrals @ c]])
-        return g, ca.DM(self.sparsity, values[self.perm])
+        return g, assemble(self.sparsity, values[self.perm])
 
 
 @dataclass

@@ -29,6 +29,7 @@ from typing import Any
 import casadi as ca
 import highspy
 import numpy as np
+import scipy.sparse
 
 log = logging.getLogger(__name__)
 
@@ -90,7 +91,6 @@ class _LinearProgram:
 
     def __init__(self, c: np.ndarray, m: int) -> None:
         self.c, self.m = c, m
-        self.pattern: tuple[Any, np.ndarray, np.ndarray] | None = None  # J's, and its CSC
         self.highs = highspy.Highs()
         self.highs.setOptionValue("output_flag", False)
         # One thread: HiGHS would otherwise start a worker thread that outlives the solve,
@@ -102,8 +102,9 @@ class _LinearProgram:
             self.highs.setOptionValue(name, LP_TOL)
         self.basis: Any = None
 
-    def solve(self, J: ca.DM, row_lo: np.ndarray, row_hi: np.ndarray, col_lo: np.ndarray,
-              col_hi: np.ndarray) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, int]:
+    def solve(self, J: scipy.sparse.csc_matrix, row_lo: np.ndarray, row_hi: np.ndarray,
+              col_lo: np.ndarray, col_hi: np.ndarray
+              ) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, int]:
         """Solve min c·d s.t. row_lo <= J d <= row_hi, col_lo <= d <= col_hi.
 
         Returns:
@@ -111,11 +112,6 @@ class _LinearProgram:
             (c = Jᵀ y + z).
         """
         n = self.c.size
-        sp = J.sparsity()
-        if self.pattern is None or sp != self.pattern[0]:
-            # Every linearisation of a solve has the same sparsity: convert it once.
-            self.pattern = (sp, np.asarray(sp.colind(), dtype=np.int32),
-                            np.asarray(sp.row(), dtype=np.int32))
         lp = highspy.HighsLp()
         lp.num_col_, lp.num_row_ = n, self.m
         lp.col_cost_ = self.c
@@ -126,8 +122,9 @@ class _LinearProgram:
         a = lp.a_matrix_
         a.format_ = highspy.MatrixFormat.kColwise
         a.num_col_, a.num_row_ = n, self.m
-        a.start_, a.index_ = self.pattern[1], self.pattern[2]
-        a.value_ = np.asarray(J.nonzeros(), dtype=float)
+        a.start_ = np.asarray(J.indptr, dtype=np.int32)
+        a.index_ = np.asarray(J.indices, dtype=np.int32)
+        a.value_ = np.asarray(J.data, dtype=float)
         h = self.highs
         h.passModel(lp)
         if self.basis is not None:
@@ -216,7 +213,7 @@ def solve_slp(
         if -np.inf < actual < ARMIJO * predicted:
             # Second-order correction: the same LP with the rows shifted by what the
             # linearisation missed at the trial point (their curvature along d).
-            shift = g_t - g - np.asarray(J @ d, dtype=float).ravel()
+            shift = g_t - g - J @ d
             status, d2, _, _, its = lp.solve(J, lbg - g - shift, ubg - g - shift,
                                              np.maximum(lbx - w, -radius),
                                              np.minimum(ubx - w, radius))
@@ -257,7 +254,13 @@ def _merit(w: np.ndarray, g: np.ndarray, objective: int, rho: float, lbg: np.nda
 
 
 def _rows(jac_g: Callable[[np.ndarray, Any], tuple[Any, Any]], w: np.ndarray,
-          p: ca.DM) -> tuple[np.ndarray, ca.DM]:
-    """The rows and their Jacobian at w."""
+          p: ca.DM) -> tuple[np.ndarray, scipy.sparse.csc_matrix]:
+    """The rows and their Jacobian (CSC, its explicit zeros kept) at w."""
     g, J = jac_g(w, p)
-    return np.asarray(g, dtype=float).ravel(), ca.DM(J)
+    if not scipy.sparse.issparse(J):  # a CasADi function's DM
+        J = ca.DM(J)
+        sp = J.sparsity()
+        J = scipy.sparse.csc_matrix(
+            (np.asarray(J.nonzeros(), dtype=float), np.asarray(sp.row(), dtype=np.int32),
+             np.asarray(sp.colind(), dtype=np.int32)), shape=J.shape)
+    return np.asarray(g, dtype=float).ravel(), J.tocsc()

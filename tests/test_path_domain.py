@@ -86,7 +86,7 @@ def test_node_rows_jacobian_against_finite_differences(scara_dyn) -> None:
     rows.scale = timing.total(c)
     w = np.append(c, timing.total(c)) / rows.scale
     g, J = rows(w)
-    J = np.array(J.full())
+    J = J.toarray()
     fd = np.zeros_like(J)
     eps = 1e-6
     for j in range(w.size):

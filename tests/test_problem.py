@@ -80,6 +80,6 @@ def test_numeric_rows_equal_casadis_own(scara_dyn, monkeypatch, screened):
     g2, j2 = (np.array(v) for v in jac_auto(w, []))
     assert g1.size == exact.n_constraints
     np.testing.assert_allclose(g1, g2.ravel(), rtol=0, atol=1e-12 * np.abs(g2).max())
-    j1 = np.array(j1.full())
+    j1 = j1.toarray()
     scale = np.abs(j2).max()
     np.testing.assert_allclose(j1, j2, rtol=0, atol=1e-10 * scale)
