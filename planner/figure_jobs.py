@@ -135,7 +135,6 @@ class FigureWorker:
 
     def __init__(self, processes: int = FIGURE_WORKERS, page: bool = False) -> None:
         self.processes = max(1, min(processes, os.cpu_count() or 1, len(FIGURES)))
-        self.page = page
         # Not daemonic: a daemonic process may not fork the others.
         self.worker = ForkedWorker(partial(_warm, page), name="figures", daemon=False)
 

@@ -258,9 +258,5 @@ def _rows(jac_g: Callable[[np.ndarray, Any], tuple[Any, Any]], w: np.ndarray,
     """The rows and their Jacobian (CSC, its explicit zeros kept) at w."""
     g, J = jac_g(w, p)
     if not scipy.sparse.issparse(J):  # a CasADi function's DM
-        J = ca.DM(J)
-        sp = J.sparsity()
-        J = scipy.sparse.csc_matrix(
-            (np.asarray(J.nonzeros(), dtype=float), np.asarray(sp.row(), dtype=np.int32),
-             np.asarray(sp.colind(), dtype=np.int32)), shape=J.shape)
+        J = ca.DM(J).sparse()
     return np.asarray(g, dtype=float).ravel(), J.tocsc()
