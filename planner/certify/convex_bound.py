@@ -348,13 +348,10 @@ class _Problem:
         # T >= Σ t.
         rows.add_row(np.concatenate([[L.T], L.t]), np.concatenate([[1.0], -np.ones(L.k)]),
                      0.0, np.inf)
-        # Friction terms: p >= chord, p <= tangents at fixed points.
+        # Friction terms: p >= chord (their tangents are cuts: friction_tangents).
         for (j, i), ip in self.pidx.items():
             t = self.terms[j][i]
-            p = L.p[ip]
-            rows.add([(p, 1.0), (L.rho[:k], -_phi(t, sX)[:k])], 0.0, np.inf)
-            for frac in FRICTION_TANGENTS:
-                self._friction_cut(j, i, np.arange(k), np.full(k, frac))
+            rows.add([(L.p[ip], 1.0), (L.rho[:k], -_phi(t, sX)[:k])], 0.0, np.inf)
         # Currents and the RMS rows.
         for ir, lim in enumerate(self.rms):
             terms, g = self._torque(lim.index)
@@ -364,6 +361,17 @@ class _Problem:
                          np.concatenate([np.ones(L.k), [-lim.bound**2]]), -np.inf, 0.0)
 
     # --- cuts ------------------------------------------------------------------------------
+
+    def friction_tangents(self) -> None:
+        """The friction terms' tangents at fixed points (FRICTION_TANGENTS of √X), for the LP.
+
+        IPOPT's guide has the exact concave constraints instead: these rows would only add
+        slacks to its linear systems.
+        """
+        k = self.L.k
+        for (j, i) in self.pidx:
+            for frac in FRICTION_TANGENTS:
+                self._friction_cut(j, i, np.arange(k), np.full(k, frac))
 
     def _sqrt_cut(self, nodes: np.ndarray, beta0: np.ndarray) -> None:
         """ρ <= √β0 + (β − β0) / (2 √β0) at nodes (tangents of the concave √)."""
@@ -696,6 +704,7 @@ def convex_bound(
     x0 = _start_point(prob, sd0, cur0)
     xg = _guide(prob, prob.rows.matrix(prob.L.size), x0) if guide else None
     if xg is None:
+        prob.friction_tangents()
         prob.initial_cuts(sd0, cur0)
     else:
         prob.minimal_cuts()
