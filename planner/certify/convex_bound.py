@@ -66,15 +66,19 @@ stage). So IPOPT first solves the convex problem itself (smooth constraints, exa
 from the TOPP-RA optimum), and the first LP gets the tangents of every convex constraint at its
 solution: at a convex optimum, the same multipliers satisfy the LP's optimality conditions, so
 the LP's optimum equals the convex one, and the loop then only corrects IPOPT's tolerance. If
-IPOPT fails, the first cuts go along the TOPP-RA optimum and slower copies of it. IPOPT only
-places cuts: the bound is the LP's optimum either way.
+IPOPT fails, the first cuts go along the TOPP-RA optimum and slower copies of it, with the
+friction terms' tangents at fixed speeds (IPOPT's problem has the exact terms; those rows
+would only enlarge its linear systems). IPOPT only places cuts: the bound is the LP's optimum
+either way.
 
 **Discretisation.** As for the TOPP-RA bound, the constraints hold at the grid points only and
 γ̈ is constant per stage, so the optimum is a bound up to an O(Δ) error, measured by solving
 on a second grid (see planner.certify.bound).
 
 **What is dropped**: jerk, the current rate (except inside the voltage bound), the drive
-power, as in the TOPP-RA relaxation.
+power, as in the TOPP-RA relaxation. The current rate would have a linear form here (the
+change of T_c between neighbouring stages at most N K_m İ̄ times the time between them), but
+it tightens the bound far less than it slows the solvers (README, "Lower bound").
 """
 
 from __future__ import annotations
