@@ -206,6 +206,29 @@ def write_config(directory: Path, cfg: dict[str, Any], name: str = "robot.yaml")
     return path
 
 
+def pendulum_config(tmp_path: Path, program: Any, rms: float | None = 2.5) -> Path:
+    """A YAML of tests/data/bound_pendulum.urdf with a drive on the shoulder and ``program``.
+
+    Args:
+        tmp_path: Where to write it.
+        program: Its ``program`` mapping.
+        rms: The shoulder's RMS current limit (A), or None for none.
+    """
+    drive = {"gear_ratio": 100, "resistance": 1.0, "inductance": 0.0,
+             "torque_constant": 0.05, "back_emf_constant": 0.05, "rotor_inertia": 1e-6,
+             "voltage_limit": 48.0, "current_limit": 3.0}
+    if rms is not None:
+        drive["rms_current_limit"] = rms
+    cfg = {
+        "urdf": str(DATA / "bound_pendulum.urdf"), "tool_frame": "tip", "task": ["x", "z"],
+        "initial_configuration": [0.3, 0.6],
+        "joints": {"shoulder": {"velocity_limit": 2.0, "drive": drive},
+                   "elbow": {"velocity_limit": 2.0}},
+        "program": program,
+    }
+    return write_config(tmp_path, cfg)
+
+
 # --- fixtures ---------------------------------------------------------------------------------
 
 

@@ -12,7 +12,13 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from conftest import DATA, ROOT, refused_without_output, scara_config, write_config
+from conftest import (
+    ROOT,
+    pendulum_config,
+    refused_without_output,
+    scara_config,
+    write_config,
+)
 
 import planner
 from planner.cli import main
@@ -73,7 +79,7 @@ def test_each_step_of_the_cycle_simulation_starts_where_the_last_ended(tmp_path)
     program = {"repeat": True, "moves": [{"path": {"type": "joint", "to": [0.0, 0.5]}},
                                          {"dwell": 0.3},
                                          {"path": {"type": "joint", "to": [0.3, 0.6]}}]}
-    result = planner.plan_program(planner.load_robot(_pendulum(tmp_path, program)))
+    result = planner.plan_program(planner.load_robot(pendulum_config(tmp_path, program)))
     steps = result.simulation.steps
     assert len(steps) == len(result.steps) == 3
     for before, after in itertools.pairwise(steps):
@@ -87,7 +93,7 @@ def test_a_cycle_exports_one_joint_trajectory_and_a_looping_page(tmp_path):
     program = {"repeat": True, "moves": [{"path": {"type": "joint", "to": [0.0, 0.5]}},
                                          {"dwell": 0.2},
                                          {"path": {"type": "joint", "to": [0.3, 0.6]}}]}
-    config = _pendulum(tmp_path, program)
+    config = pendulum_config(tmp_path, program)
     out, jt = tmp_path / "out", tmp_path / "cycle_jt.yaml"
     assert main([str(config), "--out", str(out), "--quiet", "--html", "--rate", "500",
                  "--hold-to-grid", "--joint-trajectory", str(jt)]) == 0
@@ -243,27 +249,11 @@ def test_a_dwell_cools_the_cycle_so_its_moves_are_no_longer_slowed():
     assert shoulder.rms_current <= 2.0 * (1 + 1e-6)
 
 
-def _pendulum(tmp_path: Path, program: Any, rms: float = 2.5) -> Path:
-    cfg = {
-        "urdf": str(DATA / "bound_pendulum.urdf"), "tool_frame": "tip", "task": ["x", "z"],
-        "initial_configuration": [0.3, 0.6],
-        "joints": {
-            "shoulder": {"velocity_limit": 2.0, "drive": {
-                "gear_ratio": 100, "resistance": 1.0, "inductance": 0.0,
-                "torque_constant": 0.05, "back_emf_constant": 0.05, "rotor_inertia": 1e-6,
-                "voltage_limit": 48.0, "current_limit": 3.0, "rms_current_limit": rms}},
-            "elbow": {"velocity_limit": 2.0},
-        },
-        "program": program,
-    }
-    return write_config(tmp_path, cfg)
-
-
 def test_a_dwells_holding_current_is_gravity_torque_over_n_km(tmp_path):
     program = {"repeat": True, "moves": [{"path": {"type": "joint", "to": [0.0, 0.5]}},
                                          {"dwell": 0.5},
                                          {"path": {"type": "joint", "to": [0.3, 0.6]}}]}
-    robot = planner.load_robot(_pendulum(tmp_path, program))
+    robot = planner.load_robot(pendulum_config(tmp_path, program))
     result = planner.plan_program(robot, options=OPTIONS)
     dwell = result.steps[1]
     q1, q2 = dwell.q_start
@@ -285,7 +275,7 @@ def test_a_dwells_holding_current_is_gravity_torque_over_n_km(tmp_path):
 def test_a_dwell_before_the_first_move_holds_its_start(tmp_path):
     program = {"moves": [{"dwell": 0.3}, {"path": {"type": "joint", "points": [[0.1, 0.4],
                                                                              [0.0, 0.5]]}}]}
-    result = planner.plan_program(planner.load_robot(_pendulum(tmp_path, program)),
+    result = planner.plan_program(planner.load_robot(pendulum_config(tmp_path, program)),
                                   options=OPTIONS)
     dwell, move = result.steps
     assert np.array_equal(dwell.q_start, move.q_start)
@@ -302,7 +292,7 @@ def test_dwells_that_alone_overheat_a_drive_are_an_error_naming_it(tmp_path):
     program = {"repeat": True, "moves": [{"path": {"type": "joint", "to": [0.0, 0.5]}},
                                          {"dwell": 5.0},
                                          {"path": {"type": "joint", "to": [0.3, 0.6]}}]}
-    robot = planner.load_robot(_pendulum(tmp_path, program, rms=1.0))  # holds about 1.9 A
+    robot = planner.load_robot(pendulum_config(tmp_path, program, rms=1.0))  # holds about 1.9 A
     with pytest.raises(planner.InfeasibleError, match=r"rms_current\[shoulder\]: the dwells hold"):
         planner.plan_program(robot, options=OPTIONS)
 
@@ -316,7 +306,7 @@ def test_a_program_built_in_python_is_checked_as_the_yaml_is():
 
 def test_python_and_yaml_programs_plan_alike(tmp_path):
     program = {"moves": [{"path": {"type": "joint", "to": [0.0, 0.5]}}, {"dwell": 0.2}]}
-    robot = planner.load_robot(_pendulum(tmp_path, program))
+    robot = planner.load_robot(pendulum_config(tmp_path, program))
     from_yaml = planner.plan_program(robot, options=OPTIONS)
     built = Program([PathMove({"type": "joint", "to": [0.0, 0.5]}), Dwell(0.2)])
     from_python = planner.plan_program(robot, built, OPTIONS)
@@ -328,7 +318,7 @@ def test_a_repeated_move_reuses_its_plan(tmp_path):
     there, back = {"type": "joint", "to": [0.0, 0.5]}, {"type": "joint", "to": [0.3, 0.6]}
     program = {"repeat": True, "moves": [{"path": there}, {"path": back}, {"path": there},
                                          {"path": back}]}
-    result = planner.plan_program(planner.load_robot(_pendulum(tmp_path, program)),
+    result = planner.plan_program(planner.load_robot(pendulum_config(tmp_path, program)),
                                   options=OPTIONS)
     assert [s.reused_from for s in result.steps] == [None, None, 0, 1]
     assert result.steps[2].plan is result.steps[0].plan

@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yaml
-from conftest import DATA, ROOT, refused_without_output, write_config
+from conftest import ROOT, pendulum_config, refused_without_output, write_config
 
 import planner
 from planner.cli.program_summary import program_summary
@@ -244,21 +244,10 @@ def test_the_dwells_heat_with_the_part_is_in_the_cycles_rms(ur5_run):
 
 def test_a_repeated_move_carrying_something_else_has_its_own_plan(tmp_path):
     there, back = {"type": "joint", "to": [0.0, 0.5]}, {"type": "joint", "to": [0.3, 0.6]}
-    cfg = {
-        "urdf": str(DATA / "bound_pendulum.urdf"), "tool_frame": "tip", "task": ["x", "z"],
-        "initial_configuration": [0.3, 0.6],
-        "joints": {
-            "shoulder": {"velocity_limit": 2.0, "drive": {
-                "gear_ratio": 100, "resistance": 1.0, "inductance": 0.0,
-                "torque_constant": 0.05, "back_emf_constant": 0.05, "rotor_inertia": 1e-6,
-                "voltage_limit": 48.0, "current_limit": 3.0}},
-            "elbow": {"velocity_limit": 2.0},
-        },
-        "program": {"repeat": True, "payloads": {"part": {"mass": 0.5}}, "moves": [
-            {"path": there}, {"path": back, "pick": "part"}, {"path": there},
-            {"path": back, "place": "part"}]},
-    }
-    result = planner.plan_program(planner.load_robot(write_config(tmp_path, cfg)),
+    program = {"repeat": True, "payloads": {"part": {"mass": 0.5}}, "moves": [
+        {"path": there}, {"path": back, "pick": "part"}, {"path": there},
+        {"path": back, "place": "part"}]}
+    result = planner.plan_program(planner.load_robot(pendulum_config(tmp_path, program, rms=None)),
                                   options=QUICK)
     assert [s.carrying for s in result.steps] == [(), (), ("part",), ("part",)]
     assert [s.reused_from for s in result.steps] == [None, None, None, None]
